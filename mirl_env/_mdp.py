@@ -1,0 +1,44 @@
+"""A minimal sparse value iteration, so that mirl_env can compute the patrollers' true
+policies without importing mirl_learn. mirl_learn's solvers build on this function."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+
+def value_iteration(
+    T: sp.csr_matrix,
+    R: npt.NDArray[np.float64],
+    gamma: float,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 100_000,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Discounted value iteration over sparse transitions.
+
+    Args:
+        T: ``T[s * A + a, s']``, CSR of shape (S*A, S).
+        R: ``R[s, a]``, shape (S, A).
+        gamma: discount in (0, 1).
+        tol: stop when the sup-norm change of V falls below ``tol * (1 - gamma) / gamma``,
+            which bounds the error of V by ``tol``.
+
+    Returns:
+        ``V[s]`` of shape (S,) and ``Q[s, a]`` of shape (S, A).
+    """
+    S, A = R.shape
+    if T.shape != (S * A, S):
+        raise ValueError(f"T has shape {T.shape}, expected (S*A, S) = ({S * A}, {S}) for R of shape {R.shape}")
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+    V = np.zeros(S)
+    threshold = tol * (1.0 - gamma) / gamma
+    for _ in range(max_iter):
+        Q = R + gamma * (T @ V).reshape(S, A)
+        V_new = Q.max(axis=1)
+        if np.abs(V_new - V).max() < threshold:
+            return V_new, Q
+        V = V_new
+    raise RuntimeError(f"value iteration did not converge in {max_iter} iterations")

@@ -1,0 +1,255 @@
+"""Environment configs: YAML files validated into typed objects.
+
+A config names the map and holds every number of the world (see DESIGN.md, "Domain
+rules"): the patrollers' noise, discount, reward features, zones and true weights; the
+interaction trigger and the world's true equilibrium; sensing; the subject's noise and
+rewards. ``configs/hallway.yaml`` is the documented example. Errors name the file and
+the field (``configs/x.yaml: patrollers.agents.patroller_0.weights.moved: ...``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from mirl_env.interaction import STRATEGIES, is_pure_equilibrium
+from mirl_env.maps import config_dir
+
+__all__ = [
+    "ConfigError",
+    "EnvConfig",
+    "InteractionConfig",
+    "PatrollerAgent",
+    "PatrollersConfig",
+    "SensingConfig",
+    "SubjectConfig",
+    "load_config",
+]
+
+FEATURE_KINDS = ("moved", "turn_around", "enter_room", "in_room", "leave_room")
+#: The zone every cell belongs to when it lies in no named zone.
+OTHER_ZONE = "other"
+
+
+class ConfigError(ValueError):
+    """An invalid environment config; the message names the file and the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PatrollerAgent(_Strict):
+    """One patroller: its true reward weights (feature name -> weight) and optional start."""
+
+    weights: dict[str, float]
+    #: (row, col, heading) to start from; by default a uniformly random hallway pose.
+    start: tuple[int, int, int] | None = None
+
+
+class PatrollersConfig(_Strict):
+    """The patrollers' MDP: noise, discount, features, zones and each agent's true weights."""
+
+    #: Probability that an intended action happens (else one of the other four, uniformly).
+    success: float = Field(0.67, ge=0.0, le=1.0)
+    #: Discount of the patrollers' own MDP, solved by value iteration for their true policies.
+    discount: float = Field(0.95, gt=0.0, lt=1.0)
+    #: Named cell sets. Each entry is a cell ``[row, col]`` or a rectangle ``[r0, c0, r1, c1]`` (inclusive).
+    zones: dict[str, list[list[int]]] = Field(default_factory=dict)
+    #: Reward features: ``moved``, ``turn_around@ZONE`` (ZONE a named zone or ``other``),
+    #: ``enter_room``, ``in_room``, ``leave_room``.
+    features: list[str]
+    #: Agents by name, in order; their names become the env's agent names.
+    agents: dict[str, PatrollerAgent]
+
+    @field_validator("zones")
+    @classmethod
+    def _zones(cls, v: dict[str, list[list[int]]]) -> dict[str, list[list[int]]]:
+        for name, entries in v.items():
+            if name == OTHER_ZONE:
+                raise ValueError(f"zone name {OTHER_ZONE!r} is reserved for cells in no named zone")
+            for i, e in enumerate(entries):
+                if len(e) not in (2, 4):
+                    raise ValueError(f"zone {name!r} entry {i}: expected [row, col] or [r0, c0, r1, c1], got {e}")
+        return v
+
+    @field_validator("features")
+    @classmethod
+    def _features(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError("at least one feature is needed")
+        if len(set(v)) != len(v):
+            raise ValueError(f"features repeat: {v}")
+        for f in v:
+            kind = f.split("@", 1)[0]
+            if kind not in FEATURE_KINDS:
+                raise ValueError(f"unknown feature {f!r}; known kinds: {', '.join(FEATURE_KINDS)}")
+            if (kind == "turn_around") != ("@" in f):
+                raise ValueError(f"feature {f!r}: only turn_around takes a zone, as turn_around@ZONE")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> PatrollersConfig:
+        for f in self.features:
+            if "@" in f and (zone := f.split("@", 1)[1]) != OTHER_ZONE and zone not in self.zones:
+                raise ValueError(f"feature {f!r} names zone {zone!r}, which is not in zones {sorted(self.zones)}")
+        if not self.agents:
+            raise ValueError("agents: at least one patroller is needed")
+        for name, agent in self.agents.items():
+            missing = [f for f in self.features if f not in agent.weights]
+            extra = [k for k in agent.weights if k not in self.features]
+            if missing or extra:
+                raise ValueError(
+                    f"agents.{name}.weights must give exactly the features; missing {missing}, unknown {extra}"
+                )
+            if name == "subject":
+                raise ValueError("'subject' is reserved for the subject agent")
+        return self
+
+
+class InteractionConfig(_Strict):
+    """Corridor interactions (paper Sec. 3.2 and Table 1)."""
+
+    enabled: bool = True
+    #: Largest distance in cells at which two facing patrollers interact.
+    range: int = Field(2, ge=1)
+    #: The world's true profile (strategy of the first patroller, of the second): a pure
+    #: equilibrium of Table 1. Default: the first stops, the second sidesteps past.
+    equilibrium: tuple[str, str] = ("stop", "sidestep")
+    #: Steps after an interaction during which the same pair does not interact again.
+    cooldown: int = Field(3, ge=0)
+
+    @field_validator("equilibrium")
+    @classmethod
+    def _eq(cls, v: tuple[str, str]) -> tuple[str, str]:
+        for s in v:
+            if s not in STRATEGIES:
+                raise ValueError(f"unknown strategy {s!r}; strategies: {', '.join(STRATEGIES)}")
+        if not is_pure_equilibrium(v):
+            raise ValueError(f"{list(v)} is not a pure equilibrium of the corridor game (Table 1)")
+        return v
+
+
+class SensingConfig(_Strict):
+    """What L sees and how patrollers detect L."""
+
+    #: Degree of observability in [0, 1] (fraction of patrolled cells visible), or null for
+    #: line of sight from S.
+    observability: float | None = Field(None, ge=0.0, le=1.0)
+    #: A patroller detects L within this Euclidean distance in cells...
+    detection_radius: float = Field(3.0, ge=0.0)
+    #: ...inside this forward field of view (degrees), with a clear line of sight.
+    fov_degrees: float = Field(90.0, gt=0.0, le=360.0)
+
+
+class SubjectConfig(_Strict):
+    """The subject robot L."""
+
+    #: Probability that L's intended action happens.
+    success: float = Field(0.95, ge=0.0, le=1.0)
+    goal_reward: float = 1.0
+    detection_reward: float = -1.0
+    #: L's heading at S, as N/E/S/W; by default it faces the nearest hallway cell.
+    start_heading: str | None = None
+
+    @field_validator("start_heading")
+    @classmethod
+    def _heading(cls, v: str | None) -> str | None:
+        if v is not None and v not in ("N", "E", "S", "W"):
+            raise ValueError(f"start_heading must be one of N, E, S, W, got {v!r}")
+        return v
+
+
+class EnvConfig(_Strict):
+    """A whole world. ``EnvConfig.load("hallway")`` reads ``configs/hallway.yaml``."""
+
+    name: str
+    #: A shipped map name (configs/maps/NAME.txt) or a path, relative to the config file.
+    map: str
+    #: Episode time limit in steps (truncation).
+    max_steps: int = Field(400, ge=1)
+    patrollers: PatrollersConfig
+    interaction: InteractionConfig = InteractionConfig()
+    sensing: SensingConfig = SensingConfig()
+    subject: SubjectConfig = SubjectConfig()
+
+    @property
+    def agent_names(self) -> tuple[str, ...]:
+        return tuple(self.patrollers.agents)
+
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str = "<dict>") -> EnvConfig:
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: a config must be a mapping of fields, got {type(data).__name__}")
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise ConfigError(_format_errors(source, exc)) from None
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> EnvConfig:
+        return load_config(name_or_path)
+
+    def with_overrides(self, **overrides: Any) -> EnvConfig:
+        """A copy with fields replaced.
+
+        Keys are top-level fields (``map``, ``max_steps``), ``section__field``
+        (``sensing__detection_radius``), or the shortcuts ``observability``,
+        ``interactions`` (bool) and ``equilibrium``.
+        """
+        data = self.model_dump()
+        shortcuts = {
+            "observability": ("sensing", "observability"),
+            "interactions": ("interaction", "enabled"),
+            "equilibrium": ("interaction", "equilibrium"),
+        }
+        for key, value in overrides.items():
+            if key in shortcuts:
+                section, field = shortcuts[key]
+                data[section][field] = value
+            elif "__" in key:
+                section, field = key.split("__", 1)
+                if section not in data or not isinstance(data[section], dict):
+                    raise ConfigError(f"override {key!r}: no config section {section!r}")
+                data[section][field] = value
+            elif key in data:
+                data[key] = value
+            else:
+                allowed = sorted([*data, *shortcuts])
+                raise ConfigError(f"unknown override {key!r}; use one of {allowed} or section__field")
+        return EnvConfig.from_dict(data, source=f"{self.name} with overrides {sorted(overrides)}")
+
+
+def _format_errors(source: str, exc: ValidationError) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        lines.append(f"{source}: {loc}: {err['msg']}")
+    return "\n".join(lines)
+
+
+def load_config(name_or_path: str | Path) -> EnvConfig:
+    """Load a config by shipped name (``"hallway"``, ``"office"``) or from a YAML path."""
+    path = Path(name_or_path)
+    if not path.exists():
+        shipped = config_dir() / f"{name_or_path}.yaml"
+        if not shipped.exists():
+            names = sorted(p.stem for p in config_dir().glob("*.yaml"))
+            raise ConfigError(
+                f"no config file {str(name_or_path)!r} and no shipped config of that name; shipped: {names}"
+            )
+        path = shipped
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    cfg = EnvConfig.from_dict(data, source=str(path))
+    map_path = path.parent / cfg.map
+    if map_path.suffix == ".txt" and map_path.exists():
+        cfg = cfg.model_copy(update={"map": str(map_path)})
+    return cfg

@@ -1,0 +1,239 @@
+"""The PettingZoo parallel environment of the patrollers and the subject."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+from mirl_env.config import EnvConfig
+from mirl_env.constants import N_ACTIONS
+from mirl_env.envs._common import (
+    RENDER_FPS,
+    RENDER_MODES,
+    Renderer,
+    action_mask,
+    check_action,
+    patroller_observation,
+    patroller_space,
+    subject_observation,
+    subject_space,
+)
+from mirl_env.world import PatrolWorld, resolve_config, world_model
+
+SUBJECT = "subject"
+
+
+class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
+    """Patrollers and the subject robot as PettingZoo agents, acting simultaneously.
+
+    ## Description
+
+    The world of :class:`~mirl_env.envs.penetrate.PenetrateEnv` with every robot an agent.
+    The patrollers' actions come from the caller (their true policies are in
+    ``env.unwrapped.model.true_policy``, or use ``env.true_actions()``). When two
+    patrollers meet head-on in a corridor, the world's equilibrium macro of the corridor
+    game overrides their actions for up to 3 steps; ``infos`` say so.
+
+    ## Agents
+
+    ``patroller_0``, ``patroller_1`` (names from the config) and ``subject``.
+
+    ## Action Space
+
+    ``Discrete(5)`` for every agent: FORWARD, STOP, TURN_LEFT, TURN_RIGHT, TURN_AROUND.
+    A patroller's action happens with probability 0.67, else one of the other four; the
+    subject's with ``subject.success``. ``infos[agent]["action_mask"]`` is a flat int8 mask
+    (FORWARD into a wall masked).
+
+    ## Observation Space
+
+    * patrollers: ``Box(0, 1, (8 + 6 (N-1),), float32)`` = (14,): own row, column, heading
+      one-hot, time / max_steps, interacting flag, then the other patroller's pose;
+    * subject: ``Box(0, 1, (25,), float32)``, exactly the observation of ``PenetrateEnv``.
+
+    ## Rewards
+
+    Each patroller: its true reward ``phi[pose, action] @ w`` for the action it took (the
+    macro's action while interacting). Subject: +1 at a goal, -1 when detected, else 0.
+
+    ## Episode End
+
+    All agents terminate when the subject reaches a goal or is detected; all are truncated
+    at ``max_steps``.
+
+    ## Infos
+
+    Patrollers: ``action_mask``, ``interacting``, ``partner``, ``profile`` (strategy names of
+    the pair, first patroller first), ``macro_step`` (0-based, -1 when not interacting),
+    ``intended``/``executed`` actions. Subject: ``action_mask``, ``seen``, ``detected``, ``at_goal``.
+
+    ## Arguments
+
+    ``mirl_env.parallel_env(map="hallway", config=None, render_mode=None, **overrides)``:
+    ``map`` a shipped name; ``config`` a name, YAML path or EnvConfig; ``observability``,
+    ``max_steps`` (or PettingZoo's ``max_cycles``) and other overrides of
+    :meth:`EnvConfig.with_overrides`.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "name": "mirl_patrol_v0",
+        "render_modes": RENDER_MODES,
+        "render_fps": RENDER_FPS,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        map: str | None = "hallway",
+        config: str | Path | EnvConfig | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ):
+        if "max_cycles" in overrides:
+            overrides["max_steps"] = overrides.pop("max_cycles")
+        self.config = resolve_config(map, config, **overrides)
+        self.model = world_model(self.config)
+        self.world = PatrolWorld(self.model)
+        self.patroller_names = list(self.config.agent_names)
+        self.possible_agents = [*self.patroller_names, SUBJECT]
+        self.agents = list(self.possible_agents)
+        self.render_mode = render_mode
+        self._renderer = Renderer(render_mode, f"mirl: {self.config.name}")
+        n = self.world.n
+        self._obs_spaces: dict[str, spaces.Box] = {a: patroller_space(n) for a in self.patroller_names}
+        self._obs_spaces[SUBJECT] = subject_space(n)
+        self._act_space = spaces.Discrete(N_ACTIONS)
+        self._np_random: np.random.Generator | None = None
+        self._last_infos: dict[str, dict[str, Any]] = {}
+
+    @functools.cache  # noqa: B019 -- one space object per agent, as PettingZoo asks
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_spaces[agent]
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_space
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, npt.NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        poses = None
+        if options and options.get("patrollers") is not None:
+            poses = [self.model.patroller.pose(*p) for p in options["patrollers"]]
+        self.world.reset(self._np_random, patroller_poses=poses)
+        self.agents = list(self.possible_agents)
+        infos = self._infos(None)
+        return self._observations(), infos
+
+    def true_actions(self) -> dict[str, int]:
+        """The patrollers' true-policy actions in their current poses (handy for rollouts)."""
+        return dict(zip(self.patroller_names, self.world.policy_actions(), strict=True))
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if missing or unknown:
+            raise ValueError(f"step() needs one action per live agent; missing {missing}, unknown {unknown}")
+        world = self.world
+        before = list(world.patrollers)
+        pat = [check_action(actions[a], a) for a in self.patroller_names]
+        result = world.step(pat, check_action(actions[SUBJECT], SUBJECT))
+        rewards = {
+            a: world.patroller_reward(i, before[i], result.intended[i]) for i, a in enumerate(self.patroller_names)
+        }
+        sc = self.config.subject
+        rewards[SUBJECT] = sc.detection_reward if result.detected else sc.goal_reward if result.at_goal else 0.0
+        done = result.detected or result.at_goal
+        terminations = dict.fromkeys(self.agents, done)
+        truncations = dict.fromkeys(self.agents, result.truncated and not done)
+        observations = self._observations()
+        infos = self._infos(result)
+        if done or result.truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _observations(self) -> dict[str, npt.NDArray[np.float32]]:
+        obs = {a: patroller_observation(self.world, i) for i, a in enumerate(self.patroller_names)}
+        obs[SUBJECT] = subject_observation(self.world)
+        return obs
+
+    def _infos(self, result: Any) -> dict[str, dict[str, Any]]:
+        w = self.world
+        nxt = w._next_p
+        profile = tuple(self.config.interaction.equilibrium)
+        infos: dict[str, dict[str, Any]] = {}
+        active = {}
+        if result is not None:
+            for inter in result.interactions:
+                for role, i in enumerate(inter.agents):
+                    active[i] = (inter.agents[1 - role], inter.step)
+        for i, a in enumerate(self.patroller_names):
+            partner, step = active.get(i, (None, -1))
+            infos[a] = {
+                "action_mask": action_mask(nxt, w.patrollers[i]),
+                "interacting": partner is not None,
+                "partner": None if partner is None else self.patroller_names[partner],
+                "profile": profile if partner is not None else None,
+                "macro_step": step,
+                "intended": None if result is None else result.intended[i],
+                "executed": None if result is None else result.executed[i],
+            }
+        infos[SUBJECT] = {
+            "action_mask": action_mask(w._next_s, w.subject),
+            "seen": tuple(w.seen_now),
+            "detected": w.detected,
+            "at_goal": w.at_goal,
+        }
+        return infos
+
+    def render(self) -> Any:
+        if self.render_mode is None:
+            return None
+        return self._renderer.render(self.world)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def state(self) -> npt.NDArray[np.float32]:
+        """The global state: every patroller's observation and the subject's, concatenated."""
+        obs = self._observations()
+        return np.concatenate([obs[a] for a in self.possible_agents])
+
+
+def parallel_env(
+    map: str | None = "hallway",
+    config: str | Path | EnvConfig | None = None,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> PatrolParallelEnv:
+    """The parallel env (see :class:`PatrolParallelEnv` for the card)."""
+    return PatrolParallelEnv(map=map, config=config, render_mode=render_mode, **overrides)
+
+
+def env(
+    map: str | None = "hallway",
+    config: str | Path | EnvConfig | None = None,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> OrderEnforcingWrapper:
+    """The AEC form of :func:`parallel_env` (agents act in turn; PettingZoo's conversion)."""
+    return parallel_to_aec(parallel_env(map=map, config=config, render_mode=render_mode, **overrides))

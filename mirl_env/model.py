@@ -1,0 +1,150 @@
+"""Kinematics and action noise, compiled once per map into tables.
+
+A *pose* is ``cell * 4 + heading``, where ``cell`` indexes the free cells a kind of robot
+may stand on (patrollers and the subject have different cell sets). Everything about
+motion is in two tables:
+
+* ``next_pose[pose, action]``: the deterministic outcome of each action;
+* ``action_noise(success)[a, e]``: the probability that intended action ``a`` executes as
+  ``e`` (``success`` on the diagonal, the rest spread uniformly over the other four).
+
+Their product is the sparse transition matrix ``T[pose * A + a, pose']`` that the learner
+uses; the env samples the same thing by drawing the executed action and reading
+``next_pose``. No other code moves a robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from mirl_env.constants import HEADING_DELTA, N_ACTIONS, N_HEADINGS, Action
+from mirl_env.maps import GridMap
+
+__all__ = ["Motion", "action_noise", "compile_motion"]
+
+IntArray = npt.NDArray[np.int64]
+
+
+def action_noise(success: float, n_actions: int = N_ACTIONS, *, reliable_stop: bool = False) -> npt.NDArray[np.float64]:
+    """``M[a, e]``: probability that intended action ``a`` is executed as ``e``, shape (A, A).
+
+    The intended action happens with probability ``success``; otherwise one of the other
+    ``n_actions - 1`` actions, uniformly (the paper's 0.67 / 0.33 failure model). With
+    ``reliable_stop`` a STOP always stays a STOP (the subject holding still at its vantage
+    point does not wander off).
+    """
+    if not 0.0 <= success <= 1.0:
+        raise ValueError(f"action success probability must be in [0, 1], got {success}")
+    M = np.full((n_actions, n_actions), (1.0 - success) / (n_actions - 1))
+    np.fill_diagonal(M, success)
+    if reliable_stop:
+        M[Action.STOP] = 0.0
+        M[Action.STOP, Action.STOP] = 1.0
+    return M
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """The kinematics of one kind of robot on one map.
+
+    Attributes:
+        cells: ``cells[c] = (row, col)`` of each cell the robot may stand on, shape (C, 2),
+            in reading order.
+        cell_index: ``cell_index[row, col]``: the cell id, or -1 where the robot may not
+            stand; shape (H, W).
+        next_pose: ``next_pose[pose, action]``, shape (P, A) with P = 4 C: the pose after
+            executing ``action`` without noise. FORWARD into a cell the robot may not
+            enter leaves the pose unchanged.
+    """
+
+    cells: IntArray
+    cell_index: IntArray
+    next_pose: IntArray
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.cells.shape[0])
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.next_pose.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.next_pose.shape[1])
+
+    @cached_property
+    def pose_cell(self) -> IntArray:
+        """``pose_cell[pose]``: the cell id of each pose, shape (P,)."""
+        return np.arange(self.n_poses) // N_HEADINGS
+
+    @cached_property
+    def pose_heading(self) -> IntArray:
+        """``pose_heading[pose]``: the heading of each pose, shape (P,)."""
+        return np.arange(self.n_poses) % N_HEADINGS
+
+    @cached_property
+    def pose_rc(self) -> IntArray:
+        """``pose_rc[pose] = (row, col, heading)``, shape (P, 3)."""
+        return np.column_stack([self.cells[self.pose_cell], self.pose_heading])
+
+    def pose(self, row: int, col: int, heading: int) -> int:
+        """The pose id of (row, col, heading). Raises ValueError off the robot's cells."""
+        h, w = self.cell_index.shape
+        if not (0 <= row < h and 0 <= col < w) or self.cell_index[row, col] < 0:
+            raise ValueError(f"({row}, {col}) is not a cell this robot may stand on")
+        if not 0 <= heading < N_HEADINGS:
+            raise ValueError(f"heading must be 0..3 (N, E, S, W), got {heading}")
+        return int(self.cell_index[row, col]) * N_HEADINGS + int(heading)
+
+    def transition_matrix(self, noise: npt.NDArray[np.float64]) -> sp.csr_matrix:
+        """Sparse ``T[pose * A + a, pose']`` of shape (P*A, P) under the noise ``M[a, e]``
+        of :func:`action_noise`.
+
+        Outcomes that coincide (e.g. FORWARD into a wall and STOP) are summed, so each row
+        has at most A entries and sums to one.
+        """
+        P, A = self.n_poses, self.n_actions
+        M = np.asarray(noise, dtype=np.float64)
+        if M.shape != (A, A):
+            raise ValueError(f"noise must have shape (A, A) = ({A}, {A}), got {M.shape}")
+        rows = np.repeat(np.arange(P * A), A)  # (P*A*A,): for row (s, a), one entry per executed e
+        cols = np.repeat(self.next_pose, A, axis=0).reshape(-1)  # next_pose[s, e] for each (s, a, e)
+        data = np.tile(M.reshape(-1), P)  # M[a, e] for each (s, a, e)
+        T = sp.csr_matrix((data, (rows, cols)), shape=(P * A, P))
+        T.sum_duplicates()
+        T.eliminate_zeros()
+        return T
+
+
+def compile_motion(grid_map: GridMap, passable: frozenset[str]) -> Motion:
+    """Compile the kinematics of a robot that may stand on the characters ``passable``."""
+    mask = np.isin(grid_map.chars, list(passable))
+    rs, cs = np.nonzero(mask)
+    cells = np.column_stack([rs, cs]).astype(np.int64)
+    cell_index = np.full(mask.shape, -1, dtype=np.int64)
+    cell_index[rs, cs] = np.arange(len(rs))
+    C = len(rs)
+    cell = np.repeat(np.arange(C), N_HEADINGS)  # (P,)
+    heading = np.tile(np.arange(N_HEADINGS), C)  # (P,)
+    delta = np.array(HEADING_DELTA)[heading]  # (P, 2)
+    ahead_r = cells[cell, 0] + delta[:, 0]
+    ahead_c = cells[cell, 1] + delta[:, 1]
+    inside = (ahead_r >= 0) & (ahead_r < mask.shape[0]) & (ahead_c >= 0) & (ahead_c < mask.shape[1])
+    ahead = np.full(C * N_HEADINGS, -1, dtype=np.int64)
+    ahead[inside] = cell_index[ahead_r[inside], ahead_c[inside]]
+    stay = np.arange(C * N_HEADINGS)
+    next_pose = np.empty((C * N_HEADINGS, N_ACTIONS), dtype=np.int64)
+    next_pose[:, Action.FORWARD] = np.where(ahead >= 0, ahead * N_HEADINGS + heading, stay)
+    next_pose[:, Action.STOP] = stay
+    next_pose[:, Action.TURN_LEFT] = cell * N_HEADINGS + (heading + 3) % N_HEADINGS
+    next_pose[:, Action.TURN_RIGHT] = cell * N_HEADINGS + (heading + 1) % N_HEADINGS
+    next_pose[:, Action.TURN_AROUND] = cell * N_HEADINGS + (heading + 2) % N_HEADINGS
+    for arr in (cells, cell_index, next_pose):
+        arr.setflags(write=False)
+    return Motion(cells=cells, cell_index=cell_index, next_pose=next_pose)

@@ -1,0 +1,182 @@
+"""Sensing, compiled once per map: what L sees from its vantage point, and who detects L.
+
+* :func:`line_of_sight` is the one sight rule: the segment between two cell centres must
+  not touch a wall cell; a segment that grazes a wall's corner counts as blocked.
+* :func:`visibility_order` ranks the patrolled (hallway) cells: first those L sees from
+  ``S`` by line of sight, nearest first, then the rest grown outward along the hallways.
+  A degree of observability ``f`` makes the first ``round(f * n)`` of them visible.
+* :func:`detection_table` gives ``detects[pose, cell]``: a patroller in ``pose`` detects
+  the subject at ``cell`` when it is within ``radius`` (Euclidean, in cells), inside the
+  patroller's forward field of view, with a clear line of sight.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, WALL
+from mirl_env.maps import GridMap
+from mirl_env.model import Motion
+
+__all__ = ["detection_table", "line_of_sight", "visibility_order", "visible_cells"]
+
+_EPS = 1e-9
+
+
+def line_of_sight(
+    wall: npt.NDArray[np.bool_], a: npt.ArrayLike, b: npt.ArrayLike, *, chunk: int = 65536
+) -> npt.NDArray[np.bool_]:
+    """Whether each segment from cell ``a[i]`` to cell ``b[i]`` is clear of walls.
+
+    Args:
+        wall: ``wall[row, col]``, shape (H, W); cells outside the grid count as walls.
+        a, b: (N, 2) integer (row, col) endpoints.
+
+    Returns:
+        (N,) bool. The endpoints themselves are not tested.
+    """
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    out = np.empty(len(a), dtype=bool)
+    h, w = wall.shape
+    padded = np.ones((h + 2, w + 2), dtype=bool)
+    padded[1:-1, 1:-1] = wall
+    for lo in range(0, len(a), chunk):
+        pa, pb = a[lo : lo + chunk], b[lo : lo + chunk]
+        length = np.abs(pb - pa).max(axis=1) if len(pa) else np.zeros(0)
+        n = int(np.ceil(length.max() * 4)) + 1 if len(pa) else 1
+        s = (np.arange(1, n) / n)[None, :, None]  # (1, K, 1) fractions along the segment
+        pts = pa[:, None, :] + s * (pb - pa)[:, None, :]  # (N, K, 2)
+        blocked = np.zeros(len(pa), dtype=bool)
+        for dy in (-_EPS, _EPS):
+            for dx in (-_EPS, _EPS):
+                rr = np.floor(pts[..., 0] + 0.5 + dy).astype(np.int64) + 1
+                cc = np.floor(pts[..., 1] + 0.5 + dx).astype(np.int64) + 1
+                rr = np.clip(rr, 0, h + 1)
+                cc = np.clip(cc, 0, w + 1)
+                blocked |= padded[rr, cc].any(axis=1)
+        out[lo : lo + chunk] = ~blocked
+    return out
+
+
+def _patrolled(grid_map: GridMap) -> npt.NDArray[np.bool_]:
+    return np.isin(grid_map.chars, [HALLWAY, GOAL])
+
+
+def visibility_order(grid_map: GridMap) -> tuple[npt.NDArray[np.int64], int]:
+    """Rank the patrolled cells by how readily L sees them from ``S``.
+
+    Returns:
+        ``order``: (n, 2) (row, col) of every patrolled cell, best seen first;
+        ``n_sight``: how many of them L sees from ``S`` by line of sight (they come first).
+    """
+    patrolled = _patrolled(grid_map)
+    rs, cs = np.nonzero(patrolled)
+    cells = np.column_stack([rs, cs])
+    start = np.array(grid_map.start)
+    wall = grid_map.chars == WALL
+    seen = line_of_sight(wall, np.broadcast_to(start, cells.shape), cells)
+    dist = np.hypot(*(cells - start).T)
+    sight = [(int(cells[i, 0]), int(cells[i, 1])) for i in np.lexsort((cs, rs, dist)) if seen[i]]
+    # grow outward along the hallways (4-connected BFS over patrolled cells)
+    nearest = cells[int(np.argmin(dist))]
+    order: list[tuple[int, int]] = list(sight) or [(int(nearest[0]), int(nearest[1]))]
+    placed = set(order)
+    queue = deque(order)
+    h, w = patrolled.shape
+    while queue:
+        r, c = queue.popleft()
+        for dr, dc in HEADING_DELTA:
+            nb = (r + dr, c + dc)
+            if 0 <= nb[0] < h and 0 <= nb[1] < w and patrolled[nb] and nb not in placed:
+                placed.add(nb)
+                order.append(nb)
+                queue.append(nb)
+    rest = sorted(set(map(tuple, cells.tolist())) - placed)  # hallway pieces not connected to the seeds
+    order.extend((int(r), int(c)) for r, c in rest)
+    return np.array(order, dtype=np.int64).reshape(-1, 2), len(sight)
+
+
+def visible_cells(grid_map: GridMap, observability: float | None = None) -> npt.NDArray[np.bool_]:
+    """``visible[row, col]``: the cells in which L sees a patroller, shape (H, W).
+
+    With ``observability=None``, the cells in line of sight from ``S``. With a degree of
+    observability ``f`` in [0, 1], the first ``round(f * n)`` patrolled cells of
+    :func:`visibility_order` plus the non-hallway cells in line of sight.
+    """
+    wall = grid_map.chars == WALL
+    rs, cs = np.nonzero(~wall)
+    free = np.column_stack([rs, cs])
+    start = np.array(grid_map.start)
+    visible = np.zeros(wall.shape, dtype=bool)
+    in_sight = line_of_sight(wall, np.broadcast_to(start, free.shape), free)
+    visible[rs[in_sight], cs[in_sight]] = True
+    visible[grid_map.start] = True
+    if observability is None:
+        return visible
+    if not 0.0 <= observability <= 1.0:
+        raise ValueError(f"observability must be in [0, 1], got {observability}")
+    order, _ = visibility_order(grid_map)
+    visible &= ~_patrolled(grid_map)
+    k = round(observability * len(order))
+    visible[order[:k, 0], order[:k, 1]] = True
+    return visible
+
+
+def detection_table(
+    grid_map: GridMap,
+    patroller: Motion,
+    subject: Motion,
+    *,
+    radius: float = 3.0,
+    fov_degrees: float = 90.0,
+) -> sp.csr_matrix:
+    """``detects[pose, cell]``: sparse bool (P_patroller, C_subject).
+
+    A patroller in ``pose`` detects the subject in subject-cell ``cell`` when the distance
+    between centres is at most ``radius``, the direction to it is within ``fov_degrees / 2``
+    of the heading (the patroller's own cell always counts), and the line of sight is clear.
+    """
+    if radius < 0:
+        raise ValueError(f"detection radius must be >= 0, got {radius}")
+    if not 0 < fov_degrees <= 360:
+        raise ValueError(f"field of view must be in (0, 360] degrees, got {fov_degrees}")
+    R = int(np.floor(radius))
+    dr, dc = np.mgrid[-R : R + 1, -R : R + 1]
+    dr, dc = dr.ravel(), dc.ravel()
+    near = dr**2 + dc**2 <= radius**2 + _EPS
+    dr, dc = dr[near], dc[near]
+    norm = np.hypot(dr, dc)
+    rows_out: list[npt.NDArray[np.int64]] = []
+    cols_out: list[npt.NDArray[np.int64]] = []
+    cos_half = np.cos(np.deg2rad(fov_degrees) / 2)
+    wall = grid_map.chars == WALL
+    h, w = wall.shape
+    for heading in range(N_HEADINGS):
+        hr, hc = HEADING_DELTA[heading]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.where(norm > 0, (dr * hr + dc * hc) / norm, 1.0)
+        ok = cos >= cos_half - _EPS
+        odr, odc = dr[ok], dc[ok]
+        src = np.repeat(patroller.cells, len(odr), axis=0)  # (C*K, 2)
+        tgt = src + np.tile(np.column_stack([odr, odc]), (patroller.n_cells, 1))
+        inside = (tgt[:, 0] >= 0) & (tgt[:, 0] < h) & (tgt[:, 1] >= 0) & (tgt[:, 1] < w)
+        src, tgt = src[inside], tgt[inside]
+        tcell = subject.cell_index[tgt[:, 0], tgt[:, 1]]
+        keep = tcell >= 0
+        src, tgt, tcell = src[keep], tgt[keep], tcell[keep]
+        clear = line_of_sight(wall, src, tgt)
+        pose = patroller.cell_index[src[:, 0], src[:, 1]] * N_HEADINGS + heading
+        rows_out.append(pose[clear])
+        cols_out.append(tcell[clear])
+    rows = np.concatenate(rows_out)
+    cols = np.concatenate(cols_out)
+    table = sp.csr_matrix(
+        (np.ones(len(rows), dtype=bool), (rows, cols)), shape=(patroller.n_poses, subject.n_cells), dtype=bool
+    )
+    table.sum_duplicates()
+    return table

@@ -1,0 +1,396 @@
+"""The patrol world: a compiled model (:class:`WorldModel`) and its state (:class:`PatrolWorld`).
+
+:class:`WorldModel` compiles a config once: the patrollers' and subject's motion tables,
+the transition matrix, reward features and true policies, the interaction trigger, the
+detection table and what L sees. :class:`PatrolWorld` steps it. Both envs are thin
+adapters over :class:`PatrolWorld`, and mirl_learn reads the same :class:`WorldModel`.
+
+The step, in order: patrollers that face each other within range start an interaction
+(their macros override their actions); every robot's intended action is turned into the
+executed one by the noise model; all move through ``next_pose``; then detection and the
+goal are checked on the new poses.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from mirl_env._mdp import value_iteration
+from mirl_env.config import ConfigError, EnvConfig, load_config
+from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, PATROLLER_CELLS, SUBJECT_CELLS
+from mirl_env.features import feature_table
+from mirl_env.interaction import MACROS, STRATEGIES, interaction_partners, macro_length
+from mirl_env.maps import GridMap, MapError, load_map
+from mirl_env.model import Motion, action_noise, compile_motion
+from mirl_env.sensing import detection_table, visible_cells
+
+__all__ = ["Interaction", "PatrolWorld", "StepResult", "WorldModel", "resolve_config", "world_model"]
+
+_HEADING_NAMES = "NESW"
+
+
+def resolve_config(map: str | None = None, config: str | Path | EnvConfig | None = None, **overrides) -> EnvConfig:
+    """The config an env is built from: ``config`` (a name, path or object), else the shipped
+    config named ``map``; then ``overrides`` (see :meth:`EnvConfig.with_overrides`)."""
+    if config is None:
+        cfg = load_config(map or "hallway")
+    elif isinstance(config, EnvConfig):
+        cfg = config
+    else:
+        cfg = load_config(config)
+    if map is not None and config is not None and map != cfg.map and map != cfg.name:
+        overrides.setdefault("map", map)
+    return cfg.with_overrides(**overrides) if overrides else cfg
+
+
+@dataclass(frozen=True, eq=False)
+class WorldModel:
+    """Everything about a world that does not change while it runs.
+
+    Array axes: ``P`` patroller poses, ``Ps`` subject poses, ``C``/``Cs`` patroller/subject
+    cells, ``A`` = 5 actions, ``K`` features, ``N`` patrollers.
+
+    Attributes:
+        config: the validated config.
+        grid_map: the map.
+        patroller, subject: motion tables of each kind of robot.
+        T: patroller transitions ``T[p * A + a, p']``, CSR (P*A, P).
+        phi: reward features ``phi[p, a, k]``, (P, A, K).
+        true_weights: ``true_weights[n, k]``, (N, K).
+        true_Q: ``true_Q[n, p, a]``, (N, P, A), discounted optimal action values.
+        true_policy: ``true_policy[n, p]``, (N, P), the greedy (value-iteration) policy.
+        partners: ``partners[p, q]``, sparse bool (P, P): poses that trigger an interaction.
+        detects: ``detects[p, cs]``, sparse bool (P, Cs).
+        patrol_start_poses: (M,) patroller poses on hallway cells, where episodes start.
+        subject_start: the subject's start pose.
+        goal_cells: subject cell ids of the goals.
+    """
+
+    config: EnvConfig
+    grid_map: GridMap
+    patroller: Motion
+    subject: Motion
+    T: sp.csr_matrix
+    phi: npt.NDArray[np.float64]
+    true_weights: npt.NDArray[np.float64]
+    true_Q: npt.NDArray[np.float64]
+    true_policy: npt.NDArray[np.int64]
+    partners: sp.csr_matrix
+    detects: sp.csr_matrix
+    patrol_start_poses: npt.NDArray[np.int64]
+    subject_start: int
+    goal_cells: frozenset[int]
+    _visible_cache: dict[float | None, npt.NDArray[np.bool_]] = field(default_factory=dict, repr=False)
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        return self.config.agent_names
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return tuple(self.config.patrollers.features)
+
+    @property
+    def patroller_noise(self) -> npt.NDArray[np.float64]:
+        """``M[a, e]`` of the patrollers, (A, A): intended ``a`` executes as ``e``."""
+        return action_noise(self.config.patrollers.success)
+
+    @property
+    def subject_noise(self) -> npt.NDArray[np.float64]:
+        """``M[a, e]`` of the subject, (A, A); its STOP never fails."""
+        return action_noise(self.config.subject.success, reliable_stop=True)
+
+    def visible(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
+        """``visible[row, col]``, (H, W): where L sees a patroller at this observability."""
+        if observability not in self._visible_cache:
+            v = visible_cells(self.grid_map, observability)
+            v.setflags(write=False)
+            self._visible_cache[observability] = v
+        return self._visible_cache[observability]
+
+    def visible_patroller_cells(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
+        """``seen[c]``, (C,): whether L sees a patroller standing on patroller cell ``c``."""
+        v = self.visible(observability)
+        return v[self.patroller.cells[:, 0], self.patroller.cells[:, 1]]
+
+    def reward(self, n: int) -> npt.NDArray[np.float64]:
+        """``R[p, a]`` of patroller ``n``'s true reward, (P, A)."""
+        return self.phi @ self.true_weights[n]
+
+
+@functools.lru_cache(maxsize=32)
+def _compile(config_json: str) -> WorldModel:
+    config = EnvConfig.model_validate_json(config_json)
+    source = f"config {config.name!r}"
+    try:
+        grid_map = load_map(config.map)
+    except (MapError, FileNotFoundError) as exc:
+        raise ConfigError(f"{source}: map: {exc}") from None
+    patroller = compile_motion(grid_map, PATROLLER_CELLS)
+    subject = compile_motion(grid_map, SUBJECT_CELLS)
+    pc = config.patrollers
+    try:
+        phi = feature_table(grid_map, patroller, pc.features, pc.zones)
+    except ValueError as exc:
+        raise ConfigError(f"{source}: patrollers.{exc}") from None
+    T = patroller.transition_matrix(action_noise(pc.success))
+    weights = np.array([[a.weights[f] for f in pc.features] for a in pc.agents.values()], dtype=np.float64)
+    Qs = []
+    for w in weights:
+        _, Q = value_iteration(T, phi @ w, pc.discount)
+        Qs.append(Q)
+    true_Q = np.stack(Qs)
+    true_policy = true_Q.argmax(axis=2)
+    hall = np.isin(grid_map.chars[patroller.cells[:, 0], patroller.cells[:, 1]], [HALLWAY, GOAL])
+    start_poses = np.flatnonzero(np.repeat(hall, N_HEADINGS))
+    for name, agent in pc.agents.items():
+        if agent.start is not None:
+            try:
+                patroller.pose(*agent.start)
+            except ValueError as exc:
+                raise ConfigError(f"{source}: patrollers.agents.{name}.start: {exc}") from None
+    sr, sc = grid_map.start
+    sh = config.subject.start_heading
+    heading = _HEADING_NAMES.index(sh) if sh else _facing_nearest(grid_map, patroller, (sr, sc))
+    goal_cells = frozenset(int(subject.cell_index[r, c]) for r, c in grid_map.goals)
+    model = WorldModel(
+        config=config,
+        grid_map=grid_map,
+        patroller=patroller,
+        subject=subject,
+        T=T,
+        phi=phi,
+        true_weights=weights,
+        true_Q=true_Q,
+        true_policy=true_policy,
+        partners=interaction_partners(grid_map, patroller, max_range=config.interaction.range),
+        detects=detection_table(
+            grid_map, patroller, subject, radius=config.sensing.detection_radius, fov_degrees=config.sensing.fov_degrees
+        ),
+        patrol_start_poses=start_poses,
+        subject_start=subject.pose(sr, sc, heading),
+        goal_cells=goal_cells,
+    )
+    for arr in (phi, weights, true_Q, true_policy, start_poses):
+        arr.setflags(write=False)
+    return model
+
+
+def _facing_nearest(grid_map: GridMap, patroller: Motion, start: tuple[int, int]) -> int:
+    """The heading from ``start`` that points most directly at the nearest hallway cell."""
+    hall = np.argwhere(np.isin(grid_map.chars, [HALLWAY, GOAL]))
+    d = hall - np.array(start)
+    nearest = d[np.argmin(np.hypot(d[:, 0], d[:, 1]))]
+    return int(np.argmax([nearest[0] * dr + nearest[1] * dc for dr, dc in HEADING_DELTA]))
+
+
+def _cdf_rows(M: npt.NDArray[np.float64]) -> list[list[tuple[float, int]]]:
+    """Per intended action, (cumulative probability, executed action) for the nonzero
+    entries of ``M[a, e]``, intended action first (it is the likeliest)."""
+    rows = []
+    for a in range(M.shape[0]):
+        order = [a] + [e for e in range(M.shape[1]) if e != a]
+        cum, row = 0.0, []
+        for e in order:
+            if M[a, e] > 0:
+                cum += float(M[a, e])
+                row.append((cum, e))
+        rows.append(row)
+    return rows
+
+
+def world_model(config: EnvConfig) -> WorldModel:
+    """The compiled model of ``config`` (cached: compiling the same config twice is free)."""
+    return _compile(config.model_dump_json())
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """An interaction in progress: who, under which profile, and the step of the macro."""
+
+    agents: tuple[int, int]
+    profile: tuple[str, str]
+    step: int
+    length: int
+
+
+@dataclass
+class StepResult:
+    """What one step did (plain Python values; the envs turn them into spaces and infos)."""
+
+    intended: list[int]
+    executed: list[int]
+    interactions: list[Interaction]
+    detected: bool
+    at_goal: bool
+    truncated: bool
+
+
+class PatrolWorld:
+    """The state of a running world and its step.
+
+    Randomness comes only from the Generator given to :meth:`reset`; uniforms are drawn
+    from it in blocks (the same seed gives the same episode).
+    """
+
+    _BLOCK = 4096
+
+    def __init__(self, model: WorldModel, *, observability: float | None = None):
+        self.model = model
+        cfg = model.config
+        self.n = len(cfg.agent_names)
+        self.max_steps = cfg.max_steps
+        self.observability = cfg.sensing.observability if observability is None else observability
+        # Python views of the compiled tables, for a fast scalar step (not a second copy of any rule)
+        self._next_p = model.patroller.next_pose.tolist()
+        self._next_s = model.subject.next_pose.tolist()
+        self._policy = model.true_policy.tolist()
+        self._rewards = [model.reward(i).tolist() for i in range(self.n)]
+        pt = model.partners
+        self._partners = [frozenset(pt.indices[pt.indptr[p] : pt.indptr[p + 1]].tolist()) for p in range(pt.shape[0])]
+        dt = model.detects
+        self._detects = [frozenset(dt.indices[dt.indptr[p] : dt.indptr[p + 1]].tolist()) for p in range(dt.shape[0])]
+        self._seen_cell = model.visible_patroller_cells(self.observability).tolist()
+        self._p_cdf = _cdf_rows(model.patroller_noise)
+        self._s_cdf = _cdf_rows(model.subject_noise)
+        ic = cfg.interaction
+        self._interact = ic.enabled
+        self._profile: tuple[str, str] = (ic.equilibrium[0], ic.equilibrium[1])
+        self._macro = [tuple(int(a) for a in MACROS[s]) for s in self._profile]
+        self._macro_len = macro_length(self._profile)
+        self._cooldown_len = ic.cooldown
+        self._starts = [cfg.patrollers.agents[a].start for a in cfg.agent_names]
+        self.rng: np.random.Generator = np.random.default_rng()
+        self._u: list[float] = []
+        self._ui = 0
+        self.reset(np.random.default_rng(0))
+
+    # --- randomness -----------------------------------------------------------------
+    def _uniform(self) -> float:
+        if self._ui >= len(self._u):
+            self._u = self.rng.random(self._BLOCK).tolist()
+            self._ui = 0
+        u = self._u[self._ui]
+        self._ui += 1
+        return u
+
+    def _noisy(self, a: int, cdf: list[list[tuple[float, int]]]) -> int:
+        """The executed action for intended ``a``, drawn from row ``a`` of a noise matrix."""
+        u = self._uniform()
+        for threshold, e in cdf[a]:
+            if u < threshold:
+                return e
+        return cdf[a][-1][1]
+
+    # --- episode ----------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator, *, patroller_poses: Sequence[int] | None = None) -> None:
+        """Start an episode: patrollers on random hallway poses (or the config's starts), L at S."""
+        self.rng = rng
+        self._u, self._ui = [], 0
+        m = self.model
+        if patroller_poses is None:
+            poses = []
+            for start in self._starts:
+                if start is not None:
+                    poses.append(m.patroller.pose(*start))
+                else:
+                    poses.append(int(m.patrol_start_poses[int(self._uniform() * len(m.patrol_start_poses))]))
+        else:
+            poses = [int(p) for p in patroller_poses]
+        self.patrollers: list[int] = poses
+        self.subject = m.subject_start
+        self.t = 0
+        # interaction state per patroller: (partner, role, step) or None; cooldown per pair
+        self._in_macro: list[tuple[int, int, int] | None] = [None] * self.n
+        self._cooldown: dict[tuple[int, int], int] = {}
+        self.last_seen: list[int] = [-1] * self.n  # pose when last seen, -1 never
+        self.last_seen_t: list[int] = [-1] * self.n
+        self.seen_now: list[bool] = [False] * self.n
+        self.detected = False
+        self.at_goal = False
+        self._observe()
+
+    def _observe(self) -> None:
+        for i, p in enumerate(self.patrollers):
+            s = self._seen_cell[p >> 2]
+            self.seen_now[i] = s
+            if s:
+                self.last_seen[i] = p
+                self.last_seen_t[i] = self.t
+
+    def policy_actions(self) -> list[int]:
+        """Each patroller's true-policy action in its current pose."""
+        return [self._policy[i][p] for i, p in enumerate(self.patrollers)]
+
+    def patroller_reward(self, i: int, pose: int, action: int) -> float:
+        return self._rewards[i][pose][action]
+
+    def step(self, patroller_actions: Sequence[int] | None, subject_action: int) -> StepResult:
+        """Advance one step. ``patroller_actions=None`` uses the true policies."""
+        n = self.n
+        intended = list(patroller_actions) if patroller_actions is not None else self.policy_actions()
+        executed = [0] * n
+        interactions: list[Interaction] = []
+        if self._interact:
+            self._trigger()
+        for i in range(n):
+            state = self._in_macro[i]
+            if state is None:
+                executed[i] = self._noisy(intended[i], self._p_cdf)
+            else:
+                partner, role, k = state
+                a = self._macro[role][k] if k < len(self._macro[role]) else 1  # STOP once the macro ends
+                intended[i] = executed[i] = a
+                if role == 0:
+                    pair = (i, partner)
+                    interactions.append(Interaction(pair, self._profile, k, self._macro_len))
+                if k + 1 >= self._macro_len:
+                    self._in_macro[i] = None
+                    self._cooldown[(min(i, partner), max(i, partner))] = self._cooldown_len
+                else:
+                    self._in_macro[i] = (partner, role, k + 1)
+        nxt = self._next_p
+        self.patrollers = [nxt[p][e] for p, e in zip(self.patrollers, executed, strict=True)]
+        self.subject = self._next_s[self.subject][self._noisy(int(subject_action), self._s_cdf)]
+        self.t += 1
+        cell = self.subject >> 2
+        self.detected = any(cell in self._detects[p] for p in self.patrollers)
+        self.at_goal = cell in self.model.goal_cells
+        self._observe()
+        if self._cooldown:
+            self._cooldown = {k: v - 1 for k, v in self._cooldown.items() if v > 1}
+        return StepResult(intended, executed, interactions, self.detected, self.at_goal, self.t >= self.max_steps)
+
+    def _trigger(self) -> None:
+        free = [i for i in range(self.n) if self._in_macro[i] is None]
+        for a_i, i in enumerate(free):
+            if self._in_macro[i] is not None:
+                continue
+            partners_i = self._partners[self.patrollers[i]]
+            if not partners_i:
+                continue
+            for j in free[a_i + 1 :]:
+                if self._in_macro[j] is None and self.patrollers[j] in partners_i and (i, j) not in self._cooldown:
+                    self._in_macro[i] = (j, 0, 0)
+                    self._in_macro[j] = (i, 1, 0)
+                    break
+
+    def interaction_of(self, i: int) -> tuple[int, int, int] | None:
+        """(partner, role, next macro step) of patroller ``i``, or None."""
+        return self._in_macro[i]
+
+    def pose_rc(self, pose: int, *, subject: bool = False) -> tuple[int, int, int]:
+        motion = self.model.subject if subject else self.model.patroller
+        r, c = motion.cells[pose >> 2]
+        return int(r), int(c), pose & 3
+
+
+def strategy_names() -> tuple[str, ...]:
+    return STRATEGIES

@@ -1,0 +1,196 @@
+"""The ``mirl`` command line.
+
+``mirl demo`` runs one episode (L observes, then walks the shortest path to a goal) and
+writes its log and an animated GIF; ``mirl record`` writes observation logs with L
+waiting at its vantage point. Run ``mirl COMMAND --help`` for the options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mirl_env.config import ConfigError, EnvConfig, load_config
+from mirl_env.constants import Action
+from mirl_env.logs import LogError, read_episode_log
+from mirl_env.maps import MapError
+from mirl_env.render import write_gif
+from mirl_env.rollout import run_episode
+from mirl_env.world import PatrolWorld, world_model
+from mirl_learn.paths import shortest_path_policy
+
+USER_ERRORS = (ConfigError, MapError, LogError, FileNotFoundError, FileExistsError, ValueError)
+
+
+def _observability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"observability must be in [0, 1], got {v}")
+    return v
+
+
+def _nonneg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {v}")
+    return v
+
+
+def _config(args: argparse.Namespace) -> EnvConfig:
+    cfg = load_config(args.config)
+    if args.observability is not None:
+        cfg = cfg.with_overrides(observability=args.observability)
+    return cfg
+
+
+def episode_seed(root: int, index: int) -> int:
+    """The seed of episode ``index`` under root seed ``root`` (numpy SeedSequence)."""
+    return int(np.random.SeedSequence([root, index]).generate_state(1, dtype=np.uint32)[0])
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    model = world_model(cfg)
+    policy = shortest_path_policy(model)
+    observe = args.observe_steps
+
+    def subject(world: PatrolWorld) -> int:
+        return int(Action.STOP) if world.t < observe else int(policy[world.subject])
+
+    def overlay(world: PatrolWorld) -> dict:
+        return {"plan": _path_cells(model, policy, world.subject)} if world.t >= observe else {}
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    summary = run_episode(
+        model,
+        seed=args.seed,
+        subject_policy=subject,
+        log_path=out / "episode.jsonl",
+        overwrite=True,
+        frames=not args.no_gif,
+        ascii=args.ascii,
+        overlay=overlay,
+    )
+    elapsed = time.perf_counter() - t0
+    gif = None
+    if not args.no_gif:
+        gif = write_gif(summary.frames, out / "episode.gif", fps=args.fps)
+    if args.ascii:
+        for t, frame in enumerate(summary.ascii_frames):
+            print(f"--- t={t}\n{frame}")
+    result = summary.as_dict() | {
+        "config": cfg.name,
+        "observability": cfg.sensing.observability,
+        "observe_steps": observe,
+        "gif": None if gif is None else str(gif),
+        "seconds": round(elapsed, 3),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        seen = ", ".join(f"{a} {f:.0%}" for a, f in zip(model.agents, summary.seen_fraction, strict=True))
+        print(f"mirl demo on {cfg.name} (seed {args.seed}): L observed {observe} steps, then took the shortest path.")
+        print(f"  outcome: {summary.outcome} after {summary.steps} steps")
+        print(f"  interactions: {summary.interactions} ({summary.interactions_seen} seen by L); L saw {seen}")
+        print(f"  log: {summary.log_path}")
+        if gif:
+            print(f"  animation: {gif}")
+    return 0
+
+
+def _path_cells(model, policy, pose: int, limit: int = 200) -> list[tuple[int, int]]:
+    cells: list[tuple[int, int]] = []
+    seen: set[int] = set()
+    nxt = model.subject.next_pose
+    while pose not in seen and len(cells) < limit:
+        seen.add(pose)
+        r, c = model.subject.cells[pose >> 2]
+        if not cells or cells[-1] != (int(r), int(c)):
+            cells.append((int(r), int(c)))
+        if (pose >> 2) in model.goal_cells:
+            break
+        pose = int(nxt[pose, policy[pose]])
+    return cells
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    model = world_model(cfg)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    written = skipped = 0
+    for i in tqdm(range(args.episodes), desc="recording", unit="episode", disable=args.quiet):
+        path = out / f"episode-{i:05d}.jsonl"
+        if path.exists() and not args.overwrite:
+            try:
+                if read_episode_log(path).outcome is not None:
+                    skipped += 1
+                    continue
+            except LogError:
+                pass  # a torn log from an interrupted run: record it again
+        run_episode(model, seed=episode_seed(args.seed, i), max_steps=args.steps, log_path=path, overwrite=True)
+        written += 1
+    print(f"recorded {written} episode(s) of {args.steps or cfg.max_steps} steps to {out} ({skipped} already complete)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mirl", description="Multi-robot IRL under occlusion with interactions.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def world_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--config", default="hallway", help="a shipped config name or a YAML path (default: hallway)")
+        p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+        p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
+
+    p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
+    world_args(p)
+    p.add_argument("--observe-steps", type=_nonneg, default=60, help="steps L waits at S first (default 60)")
+    p.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
+    p.add_argument("--ascii", action="store_true", help="print every frame as text")
+    p.add_argument("--no-gif", action="store_true", help="do not write the animation")
+    p.add_argument("--fps", type=float, default=4.0, help="animation frames per second")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("record", help="record observation logs with L waiting at its vantage point")
+    world_args(p)
+    p.add_argument("--episodes", type=_nonneg, default=1, help="number of episodes (default 1)")
+    p.add_argument("--steps", type=_nonneg, default=None, help="steps per episode (default: the config's max_steps)")
+    p.add_argument("--out", required=True, help="directory for episode-NNNNN.jsonl files")
+    p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_record)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except USER_ERRORS as exc:
+        print(f"mirl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mirl {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
