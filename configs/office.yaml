@@ -1,6 +1,7 @@
 # The paper's larger environment (Fig. 3): two hallways joined at the east end, side rooms
 # the patrollers may enter but dislike, L in a room on the outer rim, the goal (the
-# elevators) in the central room. Weights follow the authors' boydright model: move,
+# elevators) at the centre of the inner hallway, beyond the outer hallway and the open
+# central room. Weights follow the authors' boydright model: move,
 # avoid rooms, turn around only at the hallways' far ends.
 name: office
 map: office

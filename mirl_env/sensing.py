@@ -1,10 +1,11 @@
 """Sensing, compiled once per map: what L sees from its vantage point, and who detects L.
 
 * :func:`line_of_sight` is the one sight rule: the segment between two cell centres must
-  not touch a wall cell; a segment that grazes a wall's corner counts as blocked.
+  not touch a wall cell (its closed square); grazing a wall's corner counts as blocked.
 * :func:`visibility_order` ranks the patrolled (hallway) cells: first those L sees from
   ``S`` by line of sight, nearest first, then the rest grown outward along the hallways.
-  A degree of observability ``f`` makes the first ``round(f * n)`` of them visible.
+  A degree of observability ``f`` makes the first ``round(f * n)`` of them visible (and
+  only them; ``f = 1`` makes every cell visible).
 * :func:`detection_table` gives ``detects[pose, cell]``: a patroller in ``pose`` detects
   the subject at ``cell`` when it is within ``radius`` (Euclidean, in cells), inside the
   patroller's forward field of view, with a clear line of sight.
@@ -28,39 +29,66 @@ _EPS = 1e-9
 
 
 def line_of_sight(
-    wall: npt.NDArray[np.bool_], a: npt.ArrayLike, b: npt.ArrayLike, *, chunk: int = 65536
+    wall: npt.NDArray[np.bool_], a: npt.ArrayLike, b: npt.ArrayLike, *, chunk: int = 8192
 ) -> npt.NDArray[np.bool_]:
     """Whether each segment from cell ``a[i]`` to cell ``b[i]`` is clear of walls.
+
+    The segment joins the two cell centres; it is blocked when it touches the closed square
+    of any wall cell other than its endpoints' own cells (so grazing a wall's corner, or
+    squeezing diagonally between two walls, blocks sight). Exact: candidate cells are the
+    3 x 3 neighbourhoods of points every half cell along the segment, and each candidate
+    square is clipped against the segment (Liang-Barsky).
 
     Args:
         wall: ``wall[row, col]``, shape (H, W); cells outside the grid count as walls.
         a, b: (N, 2) integer (row, col) endpoints.
 
     Returns:
-        (N,) bool. The endpoints themselves are not tested.
+        (N,) bool.
     """
-    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
-    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    out = np.empty(len(a), dtype=bool)
+    a = np.atleast_2d(np.asarray(a, dtype=np.int64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.int64))
+    out = np.ones(len(a), dtype=bool)
     h, w = wall.shape
     padded = np.ones((h + 2, w + 2), dtype=bool)
     padded[1:-1, 1:-1] = wall
+    offsets = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)])  # (9, 2)
     for lo in range(0, len(a), chunk):
         pa, pb = a[lo : lo + chunk], b[lo : lo + chunk]
-        length = np.abs(pb - pa).max(axis=1) if len(pa) else np.zeros(0)
-        n = int(np.ceil(length.max() * 4)) + 1 if len(pa) else 1
-        s = (np.arange(1, n) / n)[None, :, None]  # (1, K, 1) fractions along the segment
-        pts = pa[:, None, :] + s * (pb - pa)[:, None, :]  # (N, K, 2)
-        blocked = np.zeros(len(pa), dtype=bool)
-        for dy in (-_EPS, _EPS):
-            for dx in (-_EPS, _EPS):
-                rr = np.floor(pts[..., 0] + 0.5 + dy).astype(np.int64) + 1
-                cc = np.floor(pts[..., 1] + 0.5 + dx).astype(np.int64) + 1
-                rr = np.clip(rr, 0, h + 1)
-                cc = np.clip(cc, 0, w + 1)
-                blocked |= padded[rr, cc].any(axis=1)
-        out[lo : lo + chunk] = ~blocked
+        if not len(pa):
+            continue
+        d = (pb - pa).astype(np.float64)  # (N, 2)
+        n = int(np.ceil(np.abs(d).max() * 2)) + 1
+        s = np.linspace(0.0, 1.0, n + 1)[None, :, None]  # (1, K, 1)
+        pts = np.rint(pa[:, None, :] + s * d[:, None, :]).astype(np.int64)  # (N, K, 2) nearest cells
+        cand = (pts[:, :, None, :] + offsets[None, None]).reshape(len(pa), -1, 2)  # (N, K*9, 2)
+        is_wall = padded[np.clip(cand[..., 0] + 1, 0, h + 1), np.clip(cand[..., 1] + 1, 0, w + 1)]
+        own = (cand == pa[:, None, :]).all(-1) | (cand == pb[:, None, :]).all(-1)
+        is_wall &= ~own
+        rows = np.flatnonzero(is_wall.any(axis=1))
+        if not len(rows):
+            continue
+        hit = _touches(pa[rows].astype(np.float64), d[rows], cand[rows].astype(np.float64)) & is_wall[rows]
+        out[lo + rows] = ~hit.any(axis=1)
     return out
+
+
+def _touches(a: np.ndarray, d: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Whether segments ``a + t d`` (t in [0, 1]; a, d of shape (N, 2)) touch the closed unit
+    squares around ``centre`` (N, M, 2). Returns (N, M) bool."""
+    t_lo = np.zeros(centre.shape[:2])
+    t_hi = np.ones(centre.shape[:2])
+    for k in range(2):
+        ak, dk = a[:, k, None], d[:, k, None]
+        lo_edge, hi_edge = centre[..., k] - 0.5, centre[..., k] + 0.5
+        moving = np.abs(dk) > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = np.where(moving, (lo_edge - ak) / dk, -np.inf)
+            t2 = np.where(moving, (hi_edge - ak) / dk, np.inf)
+        inside = (lo_edge - _EPS <= ak) & (ak <= hi_edge + _EPS)  # used where the segment is parallel
+        t_lo = np.where(moving, np.maximum(t_lo, np.minimum(t1, t2)), np.where(inside, t_lo, np.inf))
+        t_hi = np.where(moving, np.minimum(t_hi, np.maximum(t1, t2)), t_hi)
+    return t_lo <= t_hi + _EPS
 
 
 def _patrolled(grid_map: GridMap) -> npt.NDArray[np.bool_]:
@@ -104,9 +132,11 @@ def visibility_order(grid_map: GridMap) -> tuple[npt.NDArray[np.int64], int]:
 def visible_cells(grid_map: GridMap, observability: float | None = None) -> npt.NDArray[np.bool_]:
     """``visible[row, col]``: the cells in which L sees a patroller, shape (H, W).
 
-    With ``observability=None``, the cells in line of sight from ``S``. With a degree of
-    observability ``f`` in [0, 1], the first ``round(f * n)`` patrolled cells of
-    :func:`visibility_order` plus the non-hallway cells in line of sight.
+    With ``observability=None``, the cells in line of sight from ``S`` (room cells
+    included). With a degree of observability ``f`` in [0, 1), exactly the first
+    ``round(f * n)`` of the n patrolled (hallway) cells of :func:`visibility_order`, and
+    ``S`` itself: the degree is the fraction of patrolled cells L sees, as in the paper.
+    With ``f = 1`` every free cell is visible (full observability).
     """
     wall = grid_map.chars == WALL
     rs, cs = np.nonzero(~wall)
@@ -120,8 +150,11 @@ def visible_cells(grid_map: GridMap, observability: float | None = None) -> npt.
         return visible
     if not 0.0 <= observability <= 1.0:
         raise ValueError(f"observability must be in [0, 1], got {observability}")
+    if observability >= 1.0:
+        return ~wall
     order, _ = visibility_order(grid_map)
-    visible &= ~_patrolled(grid_map)
+    visible[:] = False
+    visible[grid_map.start] = True
     k = round(observability * len(order))
     visible[order[:k, 0], order[:k, 1]] = True
     return visible

@@ -240,7 +240,7 @@ class PatrolWorld:
     from it in blocks (the same seed gives the same episode).
     """
 
-    _BLOCK = 4096
+    _BLOCK = 512
 
     def __init__(self, model: WorldModel, *, observability: float | None = None):
         self.model = model
@@ -258,6 +258,8 @@ class PatrolWorld:
         dt = model.detects
         self._detects = [frozenset(dt.indices[dt.indptr[p] : dt.indptr[p + 1]].tolist()) for p in range(dt.shape[0])]
         self._seen_cell = model.visible_patroller_cells(self.observability).tolist()
+        self._rc_p = [tuple(int(v) for v in row) for row in model.patroller.pose_rc]
+        self._rc_s = [tuple(int(v) for v in row) for row in model.subject.pose_rc]
         self._p_cdf = _cdf_rows(model.patroller_noise)
         self._s_cdf = _cdf_rows(model.subject_noise)
         ic = cfg.interaction
@@ -387,9 +389,8 @@ class PatrolWorld:
         return self._in_macro[i]
 
     def pose_rc(self, pose: int, *, subject: bool = False) -> tuple[int, int, int]:
-        motion = self.model.subject if subject else self.model.patroller
-        r, c = motion.cells[pose >> 2]
-        return int(r), int(c), pose & 3
+        """(row, col, heading) of a patroller pose, or of a subject pose with ``subject=True``."""
+        return (self._rc_s if subject else self._rc_p)[pose]
 
 
 def strategy_names() -> tuple[str, ...]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ from gymnasium import spaces
 
 from mirl_env.constants import N_ACTIONS, N_HEADINGS, Action
 from mirl_env.render import HumanWindow, render_ansi, render_rgb
-from mirl_env.world import PatrolWorld
+from mirl_env.world import PatrolWorld, WorldModel
 
 RENDER_MODES = ["ansi", "rgb_array", "human"]
 RENDER_FPS = 4
@@ -30,13 +31,19 @@ def patroller_space(n_patrollers: int) -> spaces.Box:
     return spaces.Box(0.0, 1.0, shape=(n,), dtype=np.float32)
 
 
+@functools.lru_cache(maxsize=64)
+def _feature_rows(model: WorldModel, subject: bool) -> list[list[float]]:
+    """Per pose: row / (H-1), col / (W-1), heading one-hot; computed once per model."""
+    motion = model.subject if subject else model.patroller
+    h, w = model.grid_map.height, model.grid_map.width
+    rc = motion.pose_rc
+    onehot = np.eye(N_HEADINGS)[rc[:, 2]]
+    table = np.column_stack([rc[:, 0] / max(h - 1, 1), rc[:, 1] / max(w - 1, 1), onehot])
+    return table.tolist()
+
+
 def _pose_features(world: PatrolWorld, pose: int, *, subject: bool = False) -> list[float]:
-    motion = world.model.subject if subject else world.model.patroller
-    h, w = world.model.grid_map.height, world.model.grid_map.width
-    r, c = motion.cells[pose >> 2]
-    onehot = [0.0] * N_HEADINGS
-    onehot[pose & 3] = 1.0
-    return [float(r) / max(h - 1, 1), float(c) / max(w - 1, 1), *onehot]
+    return _feature_rows(world.model, subject)[pose][:]  # a copy: callers extend it
 
 
 def subject_observation(world: PatrolWorld) -> npt.NDArray[np.float32]:

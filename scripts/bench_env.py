@@ -1,0 +1,94 @@
+"""Steps per second of mirl's envs beside FrozenLake-v1 and MiniGrid-Empty-8x8-v0, in one run.
+
+    .venv/bin/python scripts/bench_env.py [--steps 50000] [--repeats 3] [--json]
+
+Every env is built with ``gymnasium.make`` (so with Gymnasium's default wrappers) and driven
+by uniformly random actions drawn beforehand from a seeded numpy Generator; episodes are
+reset when they end. The best of ``--repeats`` runs is reported. Targets (issue 2): the
+subject env at least 3x MiniGrid-Empty-8x8 and at least 0.3x FrozenLake-v1; the parallel
+env at least 20,000 steps per second on the hallway.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+
+import gymnasium as gym
+import numpy as np
+
+import mirl_env
+
+
+def gym_steps_per_second(env_id: str, steps: int, seed: int = 0) -> float:
+    env = gym.make(env_id)
+    n_actions = int(env.action_space.n)
+    actions = np.random.default_rng(seed).integers(0, n_actions, size=steps).tolist()
+    env.reset(seed=seed)
+    step = env.step
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = step(a)
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - t0
+    env.close()
+    return steps / elapsed
+
+
+def parallel_steps_per_second(map_name: str, steps: int, seed: int = 0) -> float:
+    env = mirl_env.parallel_env(map=map_name)
+    agents = list(env.possible_agents)
+    draws = np.random.default_rng(seed).integers(0, 5, size=(steps, len(agents))).tolist()
+    actions = [dict(zip(agents, row, strict=True)) for row in draws]
+    env.reset(seed=seed)
+    t0 = time.perf_counter()
+    for a in actions:
+        env.step(a)
+        if not env.agents:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    warnings.filterwarnings("ignore")
+    try:
+        import minigrid  # noqa: F401  (registers MiniGrid ids)
+
+        peers = ["FrozenLake-v1", "MiniGrid-Empty-8x8-v0"]
+    except ImportError:
+        print("minigrid is not installed (pip install 'mirl[bench]'); comparing with FrozenLake only")
+        peers = ["FrozenLake-v1"]
+    ours = ["mirl/Penetrate-Hallway-v0", "mirl/Penetrate-Office-v0"]
+    rates: dict[str, float] = {}
+    for env_id in [*peers, *ours]:
+        rates[env_id] = max(gym_steps_per_second(env_id, args.steps, seed=r) for r in range(args.repeats))
+    for m in ("hallway", "office"):
+        rates[f"parallel:{m}"] = max(parallel_steps_per_second(m, args.steps, seed=r) for r in range(args.repeats))
+    ratios = {}
+    for env_id in ours:
+        for peer in peers:
+            ratios[f"{env_id} / {peer}"] = rates[env_id] / rates[peer]
+    if args.json:
+        print(json.dumps({"steps_per_second": rates, "ratios": ratios}))
+        return
+    print(f"{'env':40s} {'steps/s':>12s}")
+    for k, v in rates.items():
+        print(f"{k:40s} {v:12,.0f}")
+    print()
+    for k, v in ratios.items():
+        print(f"{k:60s} {v:6.2f}x")
+    print(
+        "\ntargets: subject env >= 3x MiniGrid-Empty-8x8 and >= 0.3x FrozenLake-v1; parallel hallway >= 20,000 steps/s"
+    )
+
+
+if __name__ == "__main__":
+    main()
