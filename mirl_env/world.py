@@ -258,8 +258,8 @@ class PatrolWorld:
         dt = model.detects
         self._detects = [frozenset(dt.indices[dt.indptr[p] : dt.indptr[p + 1]].tolist()) for p in range(dt.shape[0])]
         self._seen_cell = model.visible_patroller_cells(self.observability).tolist()
-        self._rc_p = [tuple(int(v) for v in row) for row in model.patroller.pose_rc]
-        self._rc_s = [tuple(int(v) for v in row) for row in model.subject.pose_rc]
+        self._rc_p: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.patroller.pose_rc]
+        self._rc_s: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.subject.pose_rc]
         self._p_cdf = _cdf_rows(model.patroller_noise)
         self._s_cdf = _cdf_rows(model.subject_noise)
         ic = cfg.interaction

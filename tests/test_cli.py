@@ -250,7 +250,7 @@ def test_argparse_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], arg
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert needle in err
     assert "usage:" in err
     assert "Traceback" not in err
@@ -290,7 +290,7 @@ def test_config_with_relative_map_path_works(
     (conf_dir / "copy.yaml").write_text(config.replace("map: hallway", "map: copy.txt"), encoding="utf-8")
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "logs"
-    code, stdout, err = run(
+    code, _stdout, err = run(
         capsys, "record", "--config", str(conf_dir / "copy.yaml"), "--episodes", "1", "--steps", "5", "--out", str(out)
     )
     assert code == 0, err

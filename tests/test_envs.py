@@ -134,7 +134,7 @@ def test_pettingzoo_make_parallel() -> None:
     env = pettingzoo.make("parallel", "mirl/Patrol-Hallway-v0")
     assert isinstance(env, PatrolParallelEnv)
     assert env.config.name == "hallway"
-    obs, infos = env.reset(seed=0)
+    obs, _infos = env.reset(seed=0)
     assert set(obs) == set(env.possible_agents) == {"patroller_0", "patroller_1", SUBJECT}
     obs, *_ = env.step(dict.fromkeys(env.agents, int(Action.STOP)))
     assert env.observation_space(SUBJECT).contains(obs[SUBJECT])
@@ -187,13 +187,13 @@ def test_passive_checker_random_steps_without_warnings(env_id: str) -> None:
         warnings.simplefilter("always")
         env = gymnasium.make(env_id)
         env.action_space.seed(3)
-        obs, info = env.reset(seed=3)
+        obs, _ = env.reset(seed=3)
         resets = 0
         for _ in range(400):
-            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            obs, _reward, terminated, truncated, _info = env.step(env.action_space.sample())
             assert env.observation_space.contains(obs)
             if terminated or truncated:
-                obs, info = env.reset()
+                obs, _info = env.reset()
                 resets += 1
         env.close()
     assert [str(w.message) for w in caught] == []
@@ -275,7 +275,10 @@ def check_invariants(env: PatrolParallelEnv, obs: dict, infos: dict) -> None:
     assert 0 <= h <= 3
     for agent in env.possible_agents:
         assert env.observation_space(agent).contains(obs[agent]), (agent, obs[agent])
-    masks = {name: (env.model.patroller.next_pose, pose) for name, pose in zip(env.patroller_names, world.patrollers)}
+    masks = {
+        name: (env.model.patroller.next_pose, pose)
+        for name, pose in zip(env.patroller_names, world.patrollers, strict=True)
+    }
     masks[SUBJECT] = (env.model.subject.next_pose, world.subject)
     for agent, (next_pose, pose) in masks.items():
         mask = infos[agent]["action_mask"]
@@ -340,7 +343,7 @@ def test_gym_env_rejects_invalid_actions(map_name: str, bad: Any) -> None:
 def test_gym_env_accepts_integral_actions(good: Any) -> None:
     env = gymnasium.make(GYM_IDS["hallway"])
     env.reset(seed=0, options={"patrollers": FAR_AWAY})
-    obs, reward, terminated, truncated, info = env.step(good)
+    obs, _reward, _terminated, _truncated, info = env.step(good)
     assert env.observation_space.contains(obs)
     assert info["t"] == 1
 
@@ -375,7 +378,7 @@ def test_parallel_env_step_after_end_raises() -> None:
     env = mirl_env.parallel_env(max_steps=3)
     env.reset(seed=0, options={"patrollers": FAR_AWAY})
     for _ in range(3):
-        obs, rewards, terms, truncs, infos = env.step(dict.fromkeys(env.agents, int(Action.STOP)))
+        _obs, _rewards, terms, truncs, _infos = env.step(dict.fromkeys(env.agents, int(Action.STOP)))
     assert all(truncs.values())
     assert not any(terms.values())
     assert env.agents == []
@@ -516,7 +519,7 @@ def test_subject_reaches_goal_reward(seed: int) -> None:
     env = mirl_env.parallel_env(subject__success=1.0)
     env.reset(seed=seed, options={"patrollers": FAR_AWAY})
     steps = run_to_end(env)
-    *before, (obs, rewards, terms, truncs, infos) = steps
+    *before, (_obs, rewards, terms, truncs, infos) = steps
     assert rewards[SUBJECT] == 1.0
     assert all(s[1][SUBJECT] == 0.0 for s in before)
     assert all(terms.values())
@@ -534,7 +537,7 @@ def test_subject_detected_reward(seed: int) -> None:
     env = mirl_env.parallel_env(subject__success=1.0)
     env.reset(seed=seed, options={"patrollers": IN_THE_WAY})
     steps = run_to_end(env)
-    *before, (obs, rewards, terms, truncs, infos) = steps
+    *before, (_obs, rewards, terms, truncs, infos) = steps
     assert rewards[SUBJECT] == -1.0
     assert all(s[1][SUBJECT] == 0.0 for s in before)
     assert all(terms.values())
@@ -607,12 +610,12 @@ def test_zero_observability_sees_no_patroller(seed: int) -> None:
 def test_sync_vector_env(map_name: str) -> None:
     env_id = GYM_IDS[map_name]
     envs = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(env_id) for _ in range(2)])
-    obs, infos = envs.reset(seed=[0, 1])
+    obs, _infos = envs.reset(seed=[0, 1])
     assert obs.shape == (2, 25)
     assert obs.dtype == np.float32
     envs.action_space.seed(0)
     for _ in range(20):
-        obs, rewards, terms, truncs, infos = envs.step(envs.action_space.sample())
+        obs, rewards, terms, truncs, _infos = envs.step(envs.action_space.sample())
         assert obs.shape == (2, 25)
         assert all(envs.single_observation_space.contains(o) for o in obs)
         assert rewards.shape == terms.shape == truncs.shape == (2,)

@@ -112,7 +112,8 @@ def test_other_equilibria_follow_their_macros(profile):
     executed = []
     for _ in range(3):
         result = world.step(None, Action.STOP)
-        assert result.interactions and result.interactions[0].profile == profile
+        assert result.interactions
+        assert result.interactions[0].profile == profile
         executed.append(tuple(result.executed))
     assert [e[0] for e in executed] == [int(a) for a in MACROS[profile[0]]]
     assert [e[1] for e in executed] == [int(a) for a in MACROS[profile[1]]]
