@@ -26,19 +26,27 @@ def value_iteration(
             which bounds the error of V by ``tol``.
 
     Returns:
-        ``V[s]`` of shape (S,) and ``Q[s, a]`` of shape (S, A).
+        ``V[s]`` of shape (S,) and ``Q[s, a]`` of shape (S, A) (a transposed view of an
+        action-major array).
     """
     S, A = R.shape
     if T.shape != (S * A, S):
         raise ValueError(f"T has shape {T.shape}, expected (S*A, S) = ({S * A}, {S}) for R of shape {R.shape}")
     if not 0.0 < gamma < 1.0:
         raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+    # action-major rows (a * S + s): Q comes out as a contiguous [a, s] array, whose max
+    # over actions is an elementwise pass rather than a slow reduction over a short axis
+    order = (np.arange(S)[None, :] * A + np.arange(A)[:, None]).ravel()
+    T_am = T.tocsr()[order]
+    R_as = np.ascontiguousarray(R.T)
     V = np.zeros(S)
     threshold = tol * (1.0 - gamma) / gamma
     for _ in range(max_iter):
-        Q = R + gamma * (T @ V).reshape(S, A)
-        V_new = Q.max(axis=1)
+        Q = (T_am @ V).reshape(A, S)
+        Q *= gamma
+        Q += R_as
+        V_new = Q.max(axis=0)
         if np.abs(V_new - V).max() < threshold:
-            return V_new, Q
+            return V_new, Q.T
         V = V_new
     raise RuntimeError(f"value iteration did not converge in {max_iter} iterations")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import tempfile
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +21,7 @@ import numpy.typing as npt
 from gymnasium.error import DependencyNotInstalled
 from PIL import Image
 
+from mirl_env._io import atomic_open
 from mirl_env.constants import GOAL, HALLWAY, HEADING_ARROW, ROOM, START, WALL, Heading
 from mirl_env.maps import GridMap
 
@@ -279,16 +279,8 @@ def write_gif(frames: Sequence[npt.NDArray[np.uint8]], path: str | os.PathLike[s
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(a) for a in arrays]
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            images[0].save(
-                fh, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
-            )
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(out) as fh:
+        images[0].save(fh, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
     return out
 
 

@@ -187,6 +187,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except USER_ERRORS as exc:
         print(f"mirl {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `mirl demo --ascii | head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"mirl {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -570,9 +570,10 @@ def test_gym_env_rewards_match_outcome(map_name: str) -> None:
 # --- observability ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("map_name", MAPS)
 @pytest.mark.parametrize("seed", range(3))
-def test_full_observability_sees_every_patroller(seed: int) -> None:
-    env = gymnasium.make(GYM_IDS["hallway"], observability=1.0)
+def test_full_observability_sees_every_patroller(map_name: str, seed: int) -> None:
+    env = gymnasium.make(GYM_IDS[map_name], observability=1.0)
     assert env.unwrapped.observability == 1.0
     obs, info = env.reset(seed=seed)
     n = 0
@@ -587,9 +588,10 @@ def test_full_observability_sees_every_patroller(seed: int) -> None:
     assert n > 10
 
 
+@pytest.mark.parametrize("map_name", MAPS)
 @pytest.mark.parametrize("seed", range(3))
-def test_zero_observability_sees_no_patroller(seed: int) -> None:
-    env = gymnasium.make(GYM_IDS["hallway"], observability=0.0)
+def test_zero_observability_sees_no_patroller(map_name: str, seed: int) -> None:
+    env = gymnasium.make(GYM_IDS[map_name], observability=0.0)
     obs, info = env.reset(seed=seed)
     n = 0
     while True:

@@ -1,0 +1,233 @@
+"""Exact solvers for :class:`~mirl_learn.mdp.TabularMDP`, vectorised over the sparse matrix.
+
+Array axes: ``V[s]``, ``Q[s, a]``, ``pi[s, a]`` for stationary and ``V[t, s]``,
+``Q[t, s, a]``, ``pi[t, s, a]`` for time-indexed quantities; ``D[t, s]`` visitation.
+No Python loop runs over states or actions; the finite-horizon passes loop over time.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from mirl_env._mdp import value_iteration as _sparse_value_iteration
+from mirl_learn.mdp import TabularMDP
+
+__all__ = [
+    "SoftVI",
+    "greedy_policy",
+    "policy_evaluation",
+    "soft_value_iteration",
+    "state_action_visitation",
+    "state_visitation",
+    "value_iteration",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def _discount(mdp: TabularMDP) -> float:
+    if mdp.gamma is None or mdp.gamma >= 1.0:
+        raise ValueError(f"a discounted solver needs gamma < 1, got {mdp.gamma}")
+    return float(mdp.gamma)
+
+
+def value_iteration(mdp: TabularMDP, *, tol: float = 1e-8, max_iter: int = 100_000) -> tuple[FloatArray, FloatArray]:
+    """Discounted value iteration; returns ``V[s]`` (S,) and ``Q[s, a]`` (S, A), with
+    ``|V - V*| <= tol``."""
+    return _sparse_value_iteration(
+        mdp.T, np.ascontiguousarray(mdp.reward_sa), _discount(mdp), tol=tol, max_iter=max_iter
+    )
+
+
+def greedy_policy(Q: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """``pi[..., s] = argmax_a Q[..., s, a]`` (ties to the lowest action)."""
+    return np.asarray(Q).argmax(axis=-1)
+
+
+def _as_stochastic(pi: npt.ArrayLike, S: int, A: int) -> FloatArray:
+    """A policy as action probabilities: (S,) ints -> (S, A) one-hot; (S, A) / (H, S, A) kept."""
+    arr = np.asarray(pi)
+    if arr.shape == (S,):
+        if not np.issubdtype(arr.dtype, np.integer) or arr.min(initial=0) < 0 or arr.max(initial=0) >= A:
+            raise ValueError(f"a deterministic policy must hold action indices 0..{A - 1}")
+        out = np.zeros((S, A))
+        out[np.arange(S), arr] = 1.0
+        return out
+    if arr.shape[-2:] != (S, A) or arr.ndim not in (2, 3):
+        raise ValueError(f"policy has shape {arr.shape}; expected (S,), (S, A) or (H, S, A) with S={S}, A={A}")
+    # a time-indexed policy is checked at its first and last step (checking all of a
+    # (H, S, A) array would cost as much as computing it)
+    probe = arr if arr.ndim == 2 else arr[[0, -1]]
+    if (probe < -1e-12).any() or not np.allclose(probe.sum(axis=-1), 1.0, atol=1e-6):
+        raise ValueError("policy rows must be probability distributions over actions")
+    return arr
+
+
+def _policy_matrix(mdp: TabularMDP, pi_sa: FloatArray) -> sp.csr_matrix:
+    """``P[s, s'] = sum_a pi[s, a] T[s*A + a, s']``, CSR (S, S)."""
+    S, A = mdp.n_states, mdp.n_actions
+    Pi = sp.csr_matrix((pi_sa.ravel(), np.arange(S * A), np.arange(0, S * A + 1, A)), shape=(S, S * A))
+    return (Pi @ mdp.T).tocsr()
+
+
+def policy_evaluation(mdp: TabularMDP, pi: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Exact discounted values of a stationary policy: ``V[s]`` (S,) and ``Q[s, a]`` (S, A).
+
+    Solves ``(I - gamma P_pi) V = r_pi`` with a sparse direct solver.
+    """
+    gamma = _discount(mdp)
+    S, A = mdp.n_states, mdp.n_actions
+    pi_sa = _as_stochastic(pi, S, A)
+    if pi_sa.ndim != 2:
+        raise ValueError("policy_evaluation needs a stationary policy of shape (S,) or (S, A)")
+    R = mdp.reward_sa
+    P = _policy_matrix(mdp, pi_sa)
+    V = spla.spsolve((sp.identity(S, format="csc") - gamma * P).tocsc(), (pi_sa * R).sum(axis=1))
+    Q = R + gamma * (mdp.T @ V).reshape(S, A)
+    return np.asarray(V), Q
+
+
+class SoftVI(NamedTuple):
+    """Result of :func:`soft_value_iteration`. Finite horizon H: ``V[t, s]`` (H, S),
+    ``Q[t, s, a]`` (H, S, A) (None with ``keep_q=False``), ``pi[t, s, a]`` (H, S, A).
+    Discounted: ``V[s]``, ``Q[s, a]``, ``pi[s, a]``."""
+
+    V: FloatArray
+    Q: FloatArray | None
+    pi: FloatArray
+
+
+def _softmax_backup(Q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Stable ``V[s] = logsumexp_a Q[a, s]`` and ``pi[a, s] = exp(Q - V)`` with one
+    exponential. Action-major ``[a, s]`` layout: reductions over actions are contiguous."""
+    m = Q.max(axis=0)
+    e = np.exp(Q - m)
+    z = e.sum(axis=0)
+    return m + np.log(z), e / z
+
+
+def _reward_as(mdp: TabularMDP) -> FloatArray:
+    """``R[a, s]``, contiguous (A, S)."""
+    R = mdp.reward
+    if R.ndim == 1:
+        return np.broadcast_to(R, (mdp.n_actions, mdp.n_states))
+    return np.ascontiguousarray(R.T)
+
+
+def soft_value_iteration(
+    mdp: TabularMDP,
+    *,
+    horizon: int | None = None,
+    keep_q: bool = True,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+    dtype: npt.DTypeLike = np.float64,
+    v0: npt.ArrayLike | None = None,
+) -> SoftVI:
+    """Soft (maximum causal entropy) value iteration.
+
+    Finite horizon ``H`` (``horizon`` or ``mdp.horizon``), the convention of Ziebart (2010)
+    and of imitation's ``mce_partition_fh``: ``V_H = 0``,
+    ``Q_t = R + gamma_f T V_{t+1}`` (``gamma_f`` = ``mdp.gamma`` or 1),
+    ``V_t = logsumexp_a Q_t``, ``pi[t, s, a] = exp(Q_t - V_t)``.
+
+    With no horizon (and ``mdp.gamma < 1``), the discounted fixed point
+    ``V = logsumexp_a (R + gamma T V)`` iterated to ``tol``; a stationary ``pi[s, a]``.
+
+    The arrays are computed action-major and returned as ``[t, s, a]`` views (index them
+    as usual; ``np.ascontiguousarray`` gives a compact copy). ``dtype`` sets the storage
+    of the time-indexed ``Q`` and ``pi`` (the recursion itself runs in float64); ``v0``
+    warm-starts the discounted iteration. Stable for rewards of any magnitude: every
+    exponential is shifted by its maximum.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    R = _reward_as(mdp)
+    Tam = mdp.T_action_major
+    H = horizon if horizon is not None else mdp.horizon
+    if H is None:
+        gamma = _discount(mdp)
+        V = np.zeros(S) if v0 is None else np.array(v0, dtype=np.float64)
+        for _ in range(max_iter):
+            Q = R + gamma * (Tam @ V).reshape(A, S)
+            V_new, pi = _softmax_backup(Q)
+            if np.abs(V_new - V).max() < tol:
+                return SoftVI(V_new, Q.T, pi.T)
+            V = V_new
+        raise RuntimeError(f"discounted soft value iteration did not converge in {max_iter} iterations")
+    if int(H) != H or H < 1:
+        raise ValueError(f"horizon must be a positive integer, got {H}")
+    H = int(H)
+    gamma = 1.0 if mdp.gamma is None else float(mdp.gamma)
+    V = np.empty((H, S))
+    Qs = np.empty((H, A, S), dtype=dtype) if keep_q else None
+    pi = np.empty((H, A, S), dtype=dtype)
+    Q = np.array(R, dtype=np.float64)  # Q_{H-1} = R
+    for t in range(H - 1, -1, -1):
+        if t < H - 1:
+            Q = (Tam @ V[t + 1]).reshape(A, S)
+            if gamma != 1.0:
+                Q *= gamma
+            Q += R
+        if Qs is not None:
+            Qs[t] = Q
+        m = Q.max(axis=0)
+        Q -= m  # in place: Q is a fresh array each step
+        np.exp(Q, out=Q)
+        z = Q.sum(axis=0)
+        V[t] = m + np.log(z)
+        np.divide(Q, z, out=pi[t], casting="same_kind")
+    return SoftVI(V, None if Qs is None else Qs.transpose(0, 2, 1), pi.transpose(0, 2, 1))
+
+
+def state_visitation(
+    mdp: TabularMDP, pi: npt.ArrayLike, *, horizon: int | None = None, p0: npt.ArrayLike | None = None
+) -> FloatArray:
+    """State visitation of a policy.
+
+    Finite horizon ``H``: ``D[t, s]`` of shape (H, S), the probability of being in ``s`` at
+    step ``t`` (``D[0] = p0``), so that ``D.sum() == H``. ``pi`` may be (S,) actions,
+    (S, A) or (H, S, A) probabilities. With no horizon: the discounted total
+    ``D[s] = sum_t gamma^t P(s_t = s)``, solving ``(I - gamma P_pi^T) D = p0``.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    start = mdp.p0 if p0 is None else np.asarray(p0, dtype=np.float64)
+    if start.shape != (S,):
+        raise ValueError(f"p0 has shape {start.shape}; expected ({S},)")
+    pi_sa = _as_stochastic(pi, S, A)
+    H = horizon if horizon is not None else mdp.horizon
+    if H is None:
+        if pi_sa.ndim != 2:
+            raise ValueError("discounted visitation needs a stationary policy")
+        gamma = _discount(mdp)
+        P = _policy_matrix(mdp, pi_sa)
+        D = spla.spsolve((sp.identity(S, format="csc") - gamma * P.T).tocsc(), start)
+        return np.asarray(D)
+    H = int(H)
+    if pi_sa.ndim == 3 and pi_sa.shape[0] < H:
+        raise ValueError(f"a time-indexed policy covers {pi_sa.shape[0]} steps; the horizon is {H}")
+    TT = mdp.T_action_major_transpose
+    pi_as = np.swapaxes(pi_sa, -1, -2)  # [.., a, s]: contiguous for policies from soft_value_iteration
+    D = np.empty((H, S))
+    D[0] = start
+    for t in range(H - 1):
+        p = pi_as[t] if pi_as.ndim == 3 else pi_as
+        D[t + 1] = TT @ (p * D[t]).ravel()
+    return D
+
+
+def state_action_visitation(
+    mdp: TabularMDP, pi: npt.ArrayLike, *, horizon: int | None = None, p0: npt.ArrayLike | None = None
+) -> FloatArray:
+    """``D_sa[t, s, a] = D[t, s] pi[t, s, a]`` (H, S, A), or the discounted total (S, A)."""
+    S, A = mdp.n_states, mdp.n_actions
+    pi_sa = _as_stochastic(pi, S, A)
+    D = state_visitation(mdp, pi_sa, horizon=horizon, p0=p0)
+    if D.ndim == 1:
+        return D[:, None] * pi_sa
+    H = D.shape[0]
+    return D[:, :, None] * (pi_sa[:H] if pi_sa.ndim == 3 else pi_sa[None])
