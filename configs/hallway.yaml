@@ -8,14 +8,15 @@ max_steps: 400
 patrollers:
   success: 0.67          # paper Sec. 4: any action fails with probability 0.33
   discount: 0.95
+  cells: ".G"            # patrollers keep to the hallway (boyd2's 31 cells, 124 states)
   zones:
     ends: [[0, 7, 0, 8], [16, 7, 16, 8]]   # far ends of the two arms
-  features: [moved, turn_around@ends, turn_around@other, in_room]
+  features: [moved, turn_around@ends, turn_around@other]
   agents:
     patroller_0:
-      weights: {moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0, in_room: -1.0}
+      weights: {moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0}
     patroller_1:
-      weights: {moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0, in_room: -1.0}
+      weights: {moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0}
 
 interaction:
   enabled: true

@@ -57,6 +57,18 @@ class PatrollersConfig(_Strict):
     success: float = Field(0.67, ge=0.0, le=1.0)
     #: Discount of the patrollers' own MDP, solved by value iteration for their true policies.
     discount: float = Field(0.95, gt=0.0, lt=1.0)
+    #: Map characters a patroller may stand on: hallway '.' and goals 'G' always, room floor
+    #: 'r' unless left out (the hallway map keeps its patrollers out of L's room, as the
+    #: paper's boyd2 patrol map has no rooms).
+    cells: str = ".rG"
+
+    @field_validator("cells")
+    @classmethod
+    def _cells(cls, v: str) -> str:
+        if not set(v) <= {".", "r", "G"} or not {".", "G"} <= set(v):
+            raise ValueError(f"cells must hold '.' and 'G' and may add 'r', got {v!r}")
+        return v
+
     #: Named cell sets. Each entry is a cell ``[row, col]`` or a rectangle ``[r0, c0, r1, c1]`` (inclusive).
     zones: dict[str, list[list[int]]] = Field(default_factory=dict)
     #: Reward features: ``moved``, ``turn_around@ZONE`` (ZONE a named zone or ``other``),

@@ -133,7 +133,7 @@ def _compile(config_json: str) -> WorldModel:
         grid_map = load_map(config.map)
     except (MapError, FileNotFoundError) as exc:
         raise ConfigError(f"{source}: map: {exc}") from None
-    patroller = compile_motion(grid_map, PATROLLER_CELLS)
+    patroller = compile_motion(grid_map, frozenset(config.patrollers.cells) & PATROLLER_CELLS)
     subject = compile_motion(grid_map, SUBJECT_CELLS)
     pc = config.patrollers
     try:

@@ -17,6 +17,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from mirl_env._io import atomic_open
+from mirl_env._mdp import action_major
 from mirl_env.world import WorldModel
 
 __all__ = ["TabularMDP", "patroller_mdp"]
@@ -110,9 +111,7 @@ class TabularMDP:
         and shared by :meth:`with_reward`."""
         cache = self._layouts
         if "am" not in cache:
-            S, A = self.n_states, self.n_actions
-            order = (np.arange(S)[None, :] * A + np.arange(A)[:, None]).ravel()  # row a*S + s <- s*A + a
-            cache["am"] = self.T[order]
+            cache["am"] = action_major(self.T, self.n_states, self.n_actions)
         return cache["am"]
 
     @property

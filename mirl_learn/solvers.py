@@ -21,6 +21,7 @@ __all__ = [
     "SoftVI",
     "greedy_policy",
     "policy_evaluation",
+    "policy_iteration",
     "soft_value_iteration",
     "state_action_visitation",
     "state_visitation",
@@ -90,6 +91,30 @@ def policy_evaluation(mdp: TabularMDP, pi: npt.ArrayLike) -> tuple[FloatArray, F
     V = spla.spsolve((sp.identity(S, format="csc") - gamma * P).tocsc(), (pi_sa * R).sum(axis=1))
     Q = R + gamma * (mdp.T @ V).reshape(S, A)
     return np.asarray(V), Q
+
+
+def policy_iteration(
+    mdp: TabularMDP, *, pi0: npt.ArrayLike | None = None, max_iter: int = 1000
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    """Howard's policy iteration: exact ``V[s]``, ``Q[s, a]`` and the optimal ``pi[s]``.
+
+    Each round evaluates the policy exactly (:func:`policy_evaluation`) and switches a
+    state's action only where another is better by more than 1e-12 (so ties cannot cycle).
+    Warm-started from ``pi0``, it usually needs two or three rounds.
+    """
+    S = mdp.n_states
+    pi = np.zeros(S, dtype=np.int64) if pi0 is None else np.asarray(pi0, dtype=np.int64).copy()
+    if pi.shape != (S,):
+        raise ValueError(f"pi0 has shape {pi.shape}; expected ({S},)")
+    rows = np.arange(S)
+    for _ in range(max_iter):
+        V, Q = policy_evaluation(mdp, pi)
+        best = Q.argmax(axis=1)
+        better = Q[rows, best] > Q[rows, pi] + 1e-12
+        if not better.any():
+            return V, Q, pi
+        pi = np.where(better, best, pi)
+    raise RuntimeError(f"policy iteration did not converge in {max_iter} rounds")
 
 
 class SoftVI(NamedTuple):

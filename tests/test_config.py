@@ -15,7 +15,7 @@ from mirl_env.maps import config_dir
 from mirl_env.world import world_model
 
 HALLWAY_YAML = (config_dir() / "hallway.yaml").read_text(encoding="utf-8")
-W0 = "{moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0, in_room: -1.0}"
+W0 = "{moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0}"
 
 
 def _once(text: str, old: str, new: str) -> str:
@@ -48,10 +48,11 @@ def test_hallway_config_loads() -> None:
     assert cfg.agent_names == ("patroller_0", "patroller_1")
     assert cfg.patrollers.success == pytest.approx(0.67)
     assert cfg.patrollers.discount == pytest.approx(0.95)
-    assert cfg.patrollers.features == ["moved", "turn_around@ends", "turn_around@other", "in_room"]
+    assert cfg.patrollers.features == ["moved", "turn_around@ends", "turn_around@other"]
+    assert cfg.patrollers.cells == ".G"
     assert cfg.patrollers.zones == {"ends": [[0, 7, 0, 8], [16, 7, 16, 8]]}
     w = cfg.patrollers.agents["patroller_0"].weights
-    assert w == {"moved": 1.0, "turn_around@ends": 0.1, "turn_around@other": -1.0, "in_room": -1.0}
+    assert w == {"moved": 1.0, "turn_around@ends": 0.1, "turn_around@other": -1.0}
     assert cfg.interaction.enabled is True
     assert cfg.interaction.range == 2
     assert tuple(cfg.interaction.equilibrium) == ("stop", "sidestep")
@@ -124,11 +125,11 @@ def test_feature_names_undefined_zone(tmp_path: Path) -> None:
 
 
 def test_weights_missing_a_feature(tmp_path: Path) -> None:
-    text = _once(HALLWAY_YAML, W0, W0.replace(", in_room: -1.0", ""))
+    text = _once(HALLWAY_YAML, W0, W0.replace(", turn_around@other: -1.0", ""))
     path, msg = _load_error(tmp_path, text)
     assert str(path) in msg
     assert "patroller_0" in msg
-    assert "in_room" in msg
+    assert "turn_around@other" in msg
 
 
 def test_weights_with_an_unknown_feature(tmp_path: Path) -> None:

@@ -42,7 +42,7 @@ SEEN_NOW = (7, 16)
 # west along row 8, down column 1 and east along row 16 to the goal at (16, 8)
 HALLWAY_START = (8, 7)
 FAR_AWAY = [(0, 7, 1), (0, 8, 1)]  # both on the top arm, facing the east wall
-IN_THE_WAY = [(8, 1, 1), (8, 2, 1)]  # on L's path, facing east towards L
+IN_THE_WAY = [(8, 1, 1), (9, 1, 1)]  # at the door of L's room, facing east towards L
 
 
 # --- helpers ----------------------------------------------------------------------------------------------

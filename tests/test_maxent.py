@@ -52,7 +52,7 @@ def test_recovers_the_true_policy_from_2000_steps(hallway, seed):
     clear = hall & (gap > 1e-2)
     assert policy_agreement(result.policy, hallway.true_policy[0], states=clear) >= 0.95
     # the weights point the right way: moving pays, turning around mid-corridor does not
-    moved, _, turn_other, _ = result.weights
+    moved, _, turn_other = result.weights
     assert moved > 0 > turn_other
 
 
@@ -61,7 +61,7 @@ def test_gradient_is_exact(hallway):
     demos = _observe(hallway, 300, 5)
     counts = np.zeros((mdp.n_states, mdp.n_actions))
     np.add.at(counts, (demos[:, 0], demos[:, 1]), 1.0)
-    theta = np.array([0.7, 0.2, -0.4, -0.3])
+    theta = np.array([0.7, 0.2, -0.4])
     _, grad, _, _ = soft_policy_gradient(mdp, hallway.phi, theta, counts)
     eps = 1e-5
     for k in range(len(theta)):

@@ -239,18 +239,18 @@ def imitation_fixture():
 
 def test_soft_vi_matches_imitation(imitation_fixture):
     mdp, pi_ref = imitation_fixture
-    assert pi_ref.shape == (12, 272, 5)
+    assert pi_ref.shape == (12, 124, 5)
     assert mdp.horizon == 12
     res = soft_value_iteration(mdp)
     assert res.pi.shape == pi_ref.shape
-    assert res.V.shape == (12, 272)
-    assert res.Q.shape == (12, 272, 5)
+    assert res.V.shape == (12, 124)
+    assert res.Q.shape == (12, 124, 5)
     assert np.abs(res.pi - pi_ref).max() < 1e-8
     np.testing.assert_allclose(res.V, logsumexp(res.Q, axis=2), rtol=0, atol=1e-10)
     np.testing.assert_allclose(res.pi.sum(axis=2), 1.0, atol=1e-12)
     # convention: V at the horizon is 0, so the last Q is the reward itself
     np.testing.assert_array_equal(res.Q[-1], mdp.reward_sa)
-    np.testing.assert_allclose(res.Q[:-1], mdp.reward_sa + (mdp.T @ res.V[1:].T).T.reshape(11, 272, 5), atol=1e-10)
+    np.testing.assert_allclose(res.Q[:-1], mdp.reward_sa + (mdp.T @ res.V[1:].T).T.reshape(11, 124, 5), atol=1e-10)
 
 
 def test_soft_vi_matches_naive_on_fixture(imitation_fixture):
@@ -266,7 +266,7 @@ def test_soft_vi_horizon_override_is_the_tail(imitation_fixture):
     """A horizon-5 problem is the last 5 steps of the horizon-12 one."""
     mdp, pi_ref = imitation_fixture
     res = soft_value_iteration(mdp, horizon=5)
-    assert res.pi.shape == (5, 272, 5)
+    assert res.pi.shape == (5, 124, 5)
     np.testing.assert_allclose(res.pi, pi_ref[7:], atol=1e-8)
 
 

@@ -1,0 +1,327 @@
+"""mIRL* and mIRL*+Interaction (Bogert & Doshi 2014, Sec. 3).
+
+Both learn each patroller's reward weights from what L saw, by minimising the norm of the
+gradient of the maximum-entropy Lagrangian (Sec. 2.1-2.2) with Nelder-Mead:
+
+    f_n(theta) = sqrt( (sum_{(s, a) observed} Q_theta(s, a) - V_theta(s))^2        (Eq. 5)
+                       + |E_theta[features on Obs(S)] - phi_hat|^2 )               (Eq. 8)
+
+``Q_theta, V_theta`` are the optimal values of the reward ``phi @ theta`` (value iteration);
+the policy is its greedy policy. Weights are compared on the unit sphere (a reward's
+scale does not change its policy). The expected features count, as the observed ones do,
+the moves L could see: a step from an observed state to an observed state, with the
+executed action (the noise model turns the policy's intended action into it).
+
+* mIRL* (Sec. 3.1) fits each patroller alone; its expected features come from the exact
+  visitation of its policy from its first sighting to the end of the observation window.
+* mIRL*+Interaction (Sec. 3.2-3.3) fits the patrollers jointly. Its expected features
+  come from joint projections (the batch simulator) of both candidate policies overlaid
+  with each candidate equilibrium: the one L saw, or else all pure equilibria of the
+  corridor game. Each candidate is weighted by ``exp(-d_e)``, ``d_e`` the L1 distance on
+  Obs(S) between its projected and the observed visitation (per observation step),
+  weights normalised and recomputed at every evaluation (the paper prints ``1 / e^{-d}``,
+  a sign error); the constraint is their convex combination (Eq. 11). Moves inside
+  interactions L saw are explained by the equilibrium, not by the patrollers' policies.
+
+Both start Nelder-Mead from a maximum causal entropy fit (L-BFGS) on the observed pairs,
+a fast and well-conditioned first guess.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import minimize
+from scipy.special import logsumexp
+
+from mirl_env.world import WorldModel
+from mirl_learn.games import corridor_game, pure_nash_equilibria
+from mirl_learn.maxent import maxent_irl
+from mirl_learn.mdp import patroller_mdp
+from mirl_learn.observations import Observations
+from mirl_learn.projection import simulate
+from mirl_learn.solvers import policy_iteration, state_visitation
+
+__all__ = ["MultiIRLResult", "candidate_equilibria", "mirl_interaction", "mirl_star"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MultiIRLResult:
+    """Learned patrollers.
+
+    Attributes:
+        weights: ``theta[n, k]``, (N, K), unit norm per patroller.
+        policies: ``pi[n, p]``, (N, P): each patroller's optimal policy for its learned reward.
+        equilibria: candidate profiles (first patroller's strategy first).
+        equilibrium_weights: (E,), summing to one (mIRL* models no interaction: empty).
+        objective: the final value of the objective.
+        evaluations: objective evaluations.
+        seconds: wall time.
+        method: "mirl" or "mirl-interaction".
+    """
+
+    weights: FloatArray
+    policies: npt.NDArray[np.int64]
+    equilibria: list[tuple[str, str]]
+    equilibrium_weights: FloatArray
+    objective: float
+    evaluations: int
+    seconds: float
+    method: str
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def equilibrium(self) -> tuple[str, str] | None:
+        """The most weighted candidate equilibrium, or None."""
+        if not self.equilibria:
+            return None
+        return self.equilibria[int(np.argmax(self.equilibrium_weights))]
+
+
+def candidate_equilibria(obs: Observations) -> list[tuple[str, str]]:
+    """The equilibria L considers: the profiles of the interactions it saw, else every pure
+    equilibrium of the corridor game (Table 1)."""
+    seen = sorted({i.profile for i in obs.interactions})
+    if seen:
+        return [(a, b) for a, b in seen]
+    game = corridor_game()
+    return [(str(a), str(b)) for a, b in (game.named(p) for p in pure_nash_equilibria(game))]
+
+
+class _Patroller:
+    """One patroller's data and the pieces of its objective that do not depend on theta."""
+
+    def __init__(self, model: WorldModel, obs: Observations, n: int, *, without_interactions: bool):
+        self.model = model
+        self.mdp = patroller_mdp(model, n)
+        self.pairs = obs.policy_pairs(n, without_interactions=without_interactions)
+        self.first = obs.first_seen(n)
+        self.n_steps = obs.n_steps
+        phi = model.phi
+        obs_mask = obs.observed_states
+        nxt = model.patroller.next_pose
+        M = model.patroller_noise
+        seen_move = obs_mask[:, None] & obs_mask[nxt]  # (P, A): executed action e keeps L's view
+        self.phi_seen = phi * seen_move[:, :, None]  # (P, A_exec, K)
+        self.f_obs = np.einsum("ae,sek->sak", M, self.phi_seen)  # expected seen features of intended a
+        self.phi_hat = (
+            phi[self.pairs[:, 0], self.pairs[:, 1]].sum(axis=0) if len(self.pairs) else np.zeros(phi.shape[2])
+        )
+        self.mu_hat = obs.visit_counts(n) * obs_mask
+        self.obs_mask = obs_mask
+        self.pi: npt.NDArray[np.int64] | None = None
+
+    def solve(self, theta: FloatArray) -> tuple[npt.NDArray[np.int64], FloatArray]:
+        """Greedy policy (P,) and the Eq. 5 term for unit weights ``theta``."""
+        V, Q, pi = policy_iteration(self.mdp.with_reward(self.model.phi @ theta), pi0=self.pi)
+        self.pi = pi
+        s, a = self.pairs[:, 0], self.pairs[:, 1]
+        q_minus_v = float((Q[s, a] - V[s]).sum()) if len(s) else 0.0
+        return pi, np.array([q_minus_v])
+
+    def exact_expected(self, pi: npt.NDArray[np.int64]) -> FloatArray:
+        """Expected seen features over the window, from the first sighting (Eq. 8)."""
+        if self.first is None:
+            return np.zeros(self.model.phi.shape[2])
+        pose, t = self.first
+        H = self.n_steps - t
+        if H <= 0:
+            return np.zeros(self.model.phi.shape[2])
+        p0 = np.zeros(self.mdp.n_states)
+        p0[pose] = 1.0
+        mu = state_visitation(self.mdp, pi, horizon=H, p0=p0).sum(axis=0)
+        return mu @ self.f_obs[np.arange(len(pi)), pi]
+
+
+def _unit(x: FloatArray) -> FloatArray | None:
+    norm = float(np.linalg.norm(x))
+    return None if norm < 1e-9 else x / norm
+
+
+def _unit_or(x: FloatArray, fallback: FloatArray) -> FloatArray:
+    u = _unit(x)
+    return fallback if u is None else u
+
+
+def _initial_weights(model: WorldModel, p: _Patroller, use_maxent: bool) -> FloatArray:
+    K = model.phi.shape[2]
+    prior = np.zeros(K)
+    names = model.feature_names
+    if "moved" in names:
+        prior[names.index("moved")] = 1.0
+    if not use_maxent or len(p.pairs) < 2:
+        return prior
+    return _unit_or(maxent_irl(p.mdp, model.phi, p.pairs).weights, prior)
+
+
+def mirl_star(
+    model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent"
+) -> MultiIRLResult:
+    """mIRL*: each patroller on its own, with exact visitation and no interaction model."""
+    t0 = time.perf_counter()
+    weights, policies, total, evals, notes = [], [], 0.0, 0, []
+    for n in range(obs.n_patrollers):
+        p = _Patroller(model, obs, n, without_interactions=False)
+        x0 = _initial_weights(model, p, init == "maxent")
+        if p.first is None:
+            notes.append(f"{model.agents[n]} was never seen: it keeps the prior weights")
+            w = x0
+        else:
+
+            def f(x: FloatArray, p: _Patroller = p) -> float:
+                th = _unit(x)
+                if th is None:
+                    return 1e12
+                pi, qv = p.solve(th)
+                diff = p.exact_expected(pi) - p.phi_hat
+                return float(np.sqrt(qv[0] ** 2 + diff @ diff))
+
+            res = minimize(
+                f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3}
+            )
+            w = _unit_or(np.asarray(res.x), x0)
+            total += float(res.fun)
+            evals += int(res.nfev)
+        weights.append(w)
+        policies.append(p.solve(w)[0])
+    return MultiIRLResult(
+        weights=np.array(weights),
+        policies=np.array(policies),
+        equilibria=[],
+        equilibrium_weights=np.zeros(0),
+        objective=total,
+        evaluations=evals,
+        seconds=time.perf_counter() - t0,
+        method="mirl",
+        notes=notes,
+    )
+
+
+def mirl_interaction(
+    model: WorldModel,
+    obs: Observations,
+    *,
+    rollouts_per_candidate: int = 32,
+    max_evaluations: int = 150,
+    seed: int = 0,
+    init: str = "maxent",
+    candidates: Sequence[tuple[str, str]] | None = None,
+) -> MultiIRLResult:
+    """mIRL*+Interaction: all patrollers jointly, projections overlaid with candidate equilibria.
+
+    ``seed`` fixes the projections' random numbers, so that the objective Nelder-Mead sees
+    is deterministic (common random numbers across evaluations).
+    """
+    t_start = time.perf_counter()
+    N = obs.n_patrollers
+    K = model.phi.shape[2]
+    pats = [_Patroller(model, obs, n, without_interactions=True) for n in range(N)]
+    cands = list(candidates) if candidates is not None else candidate_equilibria(obs)
+    E = len(cands)
+    B = rollouts_per_candidate * E
+    blocks = np.repeat(np.arange(E), rollouts_per_candidate)
+    starts = [p.first for p in pats]
+    begin = min((s[1] for s in starts if s is not None), default=0)
+    steps = max(obs.n_steps - begin, 0)
+    phi = model.phi
+    norm = max(obs.n_steps, 1)
+    state: dict[str, FloatArray] = {}
+
+    def projected(pis: npt.NDArray[np.int64]) -> tuple[tuple[FloatArray, FloatArray], npt.NDArray[np.bool_]]:
+        """Per candidate and patroller: expected seen features (E, N, K) and visitation (E, N, P)."""
+        roll = simulate(
+            model,
+            pis,
+            steps=steps,
+            n_rollouts=B,
+            rng=np.random.default_rng(seed),
+            starts=starts,
+            t0=begin,
+            equilibria=cands,
+            rollout_equilibria=blocks,
+        )
+        P = model.patroller.n_poses
+        feats = np.zeros((E, N, K))
+        visits = np.zeros((E, N, P))
+        poses, exe = roll.poses, roll.executed
+        for n in range(N):
+            cur, nxt_pose, a = poses[:, :-1, n], poses[:, 1:, n], exe[:, :, n]
+            ok = (cur >= 0) & ~roll.interacting[:, :, n]
+            ok &= pats[n].obs_mask[np.maximum(cur, 0)] & pats[n].obs_mask[np.maximum(nxt_pose, 0)]
+            contrib = np.where(ok[..., None], phi[np.maximum(cur, 0), np.maximum(a, 0)], 0.0)  # (B, T, K)
+            feats[:, n] = contrib.sum(axis=1).reshape(E, rollouts_per_candidate, K).mean(axis=1)
+            here = poses[:, :-1, n]
+            for e in range(E):
+                sel = here[blocks == e]
+                sel = sel[sel >= 0]
+                visits[e, n] = np.bincount(sel, minlength=P) / rollouts_per_candidate
+        visited = np.zeros((N, P), dtype=bool)
+        for n in range(N):
+            p_n = poses[:, :, n]
+            visited[n, p_n[p_n >= 0]] = True
+        return (feats, visits), visited
+
+    # With common random numbers, rollouts only ever read the policies at the poses they
+    # visit: two policy pairs that agree there give the very same projection.
+    cache: list[tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64], tuple[FloatArray, FloatArray]]] = []
+
+    def lookup(pis: npt.NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+        for visited, old, result in reversed(cache[-32:]):
+            if np.array_equal(pis[visited], old[visited]):
+                return result
+        result, visited = projected(pis)
+        cache.append((visited, pis, result))
+        return result
+
+    def evaluate(x: FloatArray) -> tuple[float, FloatArray, npt.NDArray[np.int64]]:
+        thetas = [_unit(x[n * K : (n + 1) * K]) for n in range(N)]
+        if any(t is None for t in thetas):
+            return 1e12, np.full(E, 1.0 / E), np.zeros((N, model.patroller.n_poses), dtype=np.int64)
+        solved = [p.solve(th) for p, th in zip(pats, thetas, strict=True)]  # type: ignore[arg-type]
+        pis = np.array([s[0] for s in solved])
+        feats, visits = lookup(pis)
+        d = np.array(
+            [
+                sum(float(np.abs(visits[e, n] - pats[n].mu_hat)[pats[n].obs_mask].sum()) for n in range(N)) / norm
+                for e in range(E)
+            ]
+        )
+        omega = np.exp(-d - logsumexp(-d))
+        total = 0.0
+        for n, p in enumerate(pats):
+            if p.first is None:
+                continue
+            diff = omega @ feats[:, n] - p.phi_hat
+            total += float(np.sqrt(solved[n][1][0] ** 2 + diff @ diff))
+        return total, omega, pis
+
+    def f(x: FloatArray) -> float:
+        value, omega, _ = evaluate(x)
+        state["omega"] = omega
+        return value
+
+    x0 = np.concatenate([_initial_weights(model, p, init == "maxent") for p in pats])
+    res = minimize(f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3})
+    x = np.asarray(res.x)
+    value, omega, pis = evaluate(x)
+    weights = np.array([_unit(x[n * K : (n + 1) * K]) for n in range(N)])
+    notes = [
+        f"{model.agents[n]} was never seen: it keeps the prior weights" for n, p in enumerate(pats) if p.first is None
+    ]
+    return MultiIRLResult(
+        weights=weights,
+        policies=pis,
+        equilibria=cands,
+        equilibrium_weights=omega,
+        objective=value,
+        evaluations=int(res.nfev) + 1,
+        seconds=time.perf_counter() - t_start,
+        method="mirl-interaction",
+        notes=notes,
+    )

@@ -1,0 +1,238 @@
+"""Batch Monte Carlo projection of the patrollers, with interactions, over mirl_env's tables.
+
+Thousands of joint rollouts step at once in numpy: intended actions from each patroller's
+policy, the world's noise matrix, ``next_pose``, the interaction trigger ``partners`` and
+the corridor game's macros, exactly as :class:`mirl_env.world.PatrolWorld` steps them.
+Each rollout may follow a different equilibrium profile, drawn from given weights (how
+mIRL*+Interaction mixes its candidate equilibria).
+
+Each patroller starts from a known pose at a known time (its last, or first, sighting) or,
+if it was never seen, uniformly over the hallway poses; before its start time it does not
+move or interact. Rollouts can be *conditioned* on what L did not see: a rollout that puts
+a patroller on a visible cell at a time when L saw no patroller there is given weight 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from mirl_env.interaction import MACROS, STRATEGIES
+from mirl_env.world import WorldModel
+
+__all__ = ["Rollouts", "occupancy", "simulate", "visit_counts"]
+
+_MACRO_TABLE = np.array([[int(a) for a in MACROS[s]] + [1] * (3 - len(MACROS[s])) for s in STRATEGIES])  # (5, 3)
+_DENSE_LIMIT = 6000  # dense (P, P) trigger table below this many poses
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """Simulated joint trajectories.
+
+    Attributes:
+        poses: ``poses[b, i, n]``, (B, steps + 1, N): pose of patroller n at time ``t0 + i``
+            in rollout b; -1 before the patroller's start time.
+        weights: ``w[b]``, (B,), summing to one (uniform unless conditioned).
+        t0: time of index 0.
+        interacting: ``interacting[b, i, n]``, (B, steps, N) bool: whether patroller n ran an
+            interaction macro on the step from ``t0 + i`` to ``t0 + i + 1``.
+        executed: ``executed[b, i, n]``, (B, steps, N): the action patroller n executed on
+            that step (-1 while inactive).
+        consistent: False when conditioning rejected every rollout (weights fell back to uniform).
+    """
+
+    poses: npt.NDArray[np.int64]
+    weights: npt.NDArray[np.float64]
+    t0: int
+    interacting: npt.NDArray[np.bool_]
+    executed: npt.NDArray[np.int64]
+    consistent: bool = True
+
+
+def _partner_lookup(model: WorldModel):
+    P = model.patroller.n_poses
+    if P <= _DENSE_LIMIT:
+        dense = model.partners.toarray()
+        return lambda a, b: dense[a, b]
+    partners = sp.csr_matrix(model.partners)
+    return lambda a, b: np.asarray(partners[a, b]).ravel().astype(bool)
+
+
+def simulate(
+    model: WorldModel,
+    policies: npt.ArrayLike,
+    *,
+    steps: int,
+    n_rollouts: int,
+    rng: np.random.Generator,
+    starts: Sequence[tuple[int, int] | None] | None = None,
+    t0: int | None = None,
+    equilibria: Sequence[tuple[str, str]] | None = None,
+    equilibrium_weights: npt.ArrayLike | None = None,
+    interactions: bool = True,
+    unseen_cells: npt.ArrayLike | None = None,
+    condition_until: int | None = None,
+    rollout_equilibria: npt.ArrayLike | None = None,
+) -> Rollouts:
+    """Project the patrollers forward.
+
+    Args:
+        policies: ``pi[n, p]``, (N, P) intended action of each patroller in each pose.
+        steps: number of steps to simulate from ``t0``.
+        n_rollouts: B.
+        rng: the only source of randomness.
+        starts: per patroller ``(pose, time)`` or None (uniform over hallway poses at ``t0``).
+        t0: first time index (default: the earliest start time, or 0).
+        equilibria: candidate profiles (strategy names, first patroller first); default the
+            config's true equilibrium.
+        equilibrium_weights: probability of each candidate; each rollout draws one.
+        interactions: whether facing patrollers interact at all.
+        rollout_equilibria: ``eq[b]``, (B,): the candidate each rollout follows, instead
+            of drawing them from ``equilibrium_weights`` (e.g. equal blocks per candidate).
+        unseen_cells: ``seen[c]``, (C,) bool over patroller cells: the cells L watches.
+            With ``condition_until``, rollouts that put a patroller on such a cell after its
+            start time and up to ``condition_until`` (when L saw nothing there) get weight 0.
+    """
+    pi = np.asarray(policies, dtype=np.int64)
+    P = model.patroller.n_poses
+    if pi.ndim != 2 or pi.shape[1] != P:
+        raise ValueError(f"policies have shape {pi.shape}; expected (N, P) with P={P}")
+    N = pi.shape[0]
+    if steps < 0 or n_rollouts < 1:
+        raise ValueError(f"need steps >= 0 and n_rollouts >= 1, got {steps} and {n_rollouts}")
+    starts = list(starts) if starts is not None else [None] * N
+    if len(starts) != N:
+        raise ValueError(f"starts has {len(starts)} entries for {N} patrollers")
+    start_times = [s[1] for s in starts if s is not None]
+    t0 = (min(start_times) if start_times else 0) if t0 is None else t0
+    B = n_rollouts
+    nxt = model.patroller.next_pose
+    cum = np.cumsum(model.patroller_noise, axis=1)  # (A, A)
+    cum[:, -1] = 1.0
+    profiles = list(equilibria) if equilibria is not None else [tuple(model.config.interaction.equilibrium)]
+    prof_idx = np.array([[STRATEGIES.index(s) for s in p] for p in profiles], dtype=np.int64)  # (E, 2)
+    if equilibrium_weights is None:
+        ew = np.full(len(profiles), 1.0 / len(profiles))
+    else:
+        ew = np.asarray(equilibrium_weights, dtype=np.float64)
+        if ew.shape != (len(profiles),) or (ew < 0).any() or ew.sum() <= 0:
+            raise ValueError(f"equilibrium_weights must be {len(profiles)} non-negative numbers with a positive sum")
+        ew = ew / ew.sum()
+    if rollout_equilibria is None:
+        eq = rng.choice(len(profiles), size=B, p=ew)  # (B,) each rollout's profile
+    else:
+        eq = np.asarray(rollout_equilibria, dtype=np.int64)
+        if eq.shape != (B,) or eq.min() < 0 or eq.max() >= len(profiles):
+            raise ValueError(f"rollout_equilibria must be {B} indices into the {len(profiles)} candidates")
+    lookup = _partner_lookup(model)
+    macro_len = 3
+    cooldown_len = model.config.interaction.cooldown
+    interact = interactions and model.config.interaction.enabled and N >= 2
+
+    poses = np.full((B, steps + 1, N), -1, dtype=np.int64)
+    inter = np.zeros((B, steps, N), dtype=bool)
+    exe = np.full((B, steps, N), -1, dtype=np.int64)
+    cur = np.full((B, N), -1, dtype=np.int64)
+    begin = np.empty(N, dtype=np.int64)
+    for n, s in enumerate(starts):
+        begin[n] = t0 if s is None else s[1]
+        if begin[n] < t0:
+            raise ValueError(f"patroller {n} starts at time {begin[n]}, before t0={t0}")
+    uniform = model.patrol_start_poses
+
+    def activate(n: int) -> None:
+        s = starts[n]
+        cur[:, n] = uniform[rng.integers(0, len(uniform), size=B)] if s is None else int(s[0])
+
+    for n in range(N):
+        if begin[n] == t0:
+            activate(n)
+    poses[:, 0] = cur
+    macro_k = np.full((B, N), -1, dtype=np.int64)  # next macro step, -1 when free
+    macro_s = np.zeros((B, N), dtype=np.int64)  # strategy index of the running macro
+    partner = np.full((B, N), -1, dtype=np.int64)
+    cooldown = {(i, j): np.zeros(B, dtype=np.int64) for i in range(N) for j in range(i + 1, N)}
+    pi_flat = pi.ravel()
+    offsets = np.arange(N)[None, :] * P
+    uniforms = rng.random((steps, B, N))
+    for i in range(steps):
+        t = t0 + i
+        active = cur >= 0
+        if interact:
+            for (a, b), cool in cooldown.items():
+                ok = active[:, a] & active[:, b] & (macro_k[:, a] < 0) & (macro_k[:, b] < 0) & (cool == 0)
+                if ok.any():
+                    idx = np.flatnonzero(ok)
+                    hit = idx[lookup(cur[idx, a], cur[idx, b])]
+                    if len(hit):
+                        macro_k[hit, a] = macro_k[hit, b] = 0
+                        macro_s[hit, a] = prof_idx[eq[hit], 0]
+                        macro_s[hit, b] = prof_idx[eq[hit], 1]
+                        partner[hit, a], partner[hit, b] = b, a
+        safe = np.where(active, cur, 0)
+        intended = pi_flat[safe + offsets]  # (B, N)
+        executed = (uniforms[i][..., None] > cum[intended]).sum(axis=-1)
+        in_macro = macro_k >= 0
+        if in_macro.any():
+            mk = np.where(in_macro, macro_k, 0)
+            executed = np.where(in_macro, _MACRO_TABLE[macro_s, mk], executed)
+            inter[:, i] = in_macro
+            done = in_macro & (macro_k + 1 >= macro_len)
+            macro_k = np.where(in_macro, macro_k + 1, macro_k)
+            if done.any():
+                for (a, b), cool in cooldown.items():
+                    ended = done[:, a] & (partner[:, a] == b)
+                    cool[ended] = cooldown_len
+                macro_k[done] = -1
+                partner[done] = -1
+        for cool in cooldown.values():
+            np.subtract(cool, 1, out=cool, where=cool > 0)
+        moved = nxt[safe, executed]
+        exe[:, i] = np.where(active, executed, -1)
+        cur = np.where(active, moved, -1)
+        for n in range(N):
+            if begin[n] == t + 1:
+                activate(n)
+        poses[:, i + 1] = cur
+    weights = np.full(B, 1.0 / B)
+    consistent = True
+    if unseen_cells is not None and condition_until is not None:
+        seen = np.asarray(unseen_cells, dtype=bool)
+        if seen.shape != (model.patroller.n_cells,):
+            raise ValueError(f"unseen_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
+        ok = np.ones(B, dtype=bool)
+        last = min(condition_until - t0, steps)
+        for n in range(N):
+            first = begin[n] - t0 + 1
+            if last >= first:
+                window = poses[:, first : last + 1, n]
+                ok &= ~(seen[np.maximum(window, 0) >> 2] & (window >= 0)).any(axis=1)
+        if ok.any():
+            weights = ok / ok.sum()
+        else:
+            consistent = False
+    return Rollouts(poses=poses, weights=weights, t0=t0, interacting=inter, executed=exe, consistent=consistent)
+
+
+def occupancy(rollouts: Rollouts, n_poses: int) -> npt.NDArray[np.float64]:
+    """``occ[i, n, p]``, (steps + 1, N, P): weighted probability that patroller n is in pose p
+    at time ``t0 + i`` (rows of an inactive patroller sum to less than one)."""
+    B, T1, N = rollouts.poses.shape
+    flat = rollouts.poses.reshape(B, -1)
+    valid = flat >= 0
+    slot = np.broadcast_to(np.arange(T1 * N), flat.shape)
+    index = slot[valid] * n_poses + flat[valid]
+    w = np.broadcast_to(rollouts.weights[:, None], flat.shape)[valid]
+    counts = np.bincount(index, weights=w, minlength=T1 * N * n_poses).astype(np.float64)
+    return counts.reshape(T1, N, n_poses)
+
+
+def visit_counts(rollouts: Rollouts, n_poses: int, *, from_index: int = 0) -> npt.NDArray[np.float64]:
+    """``mu[n, p]``, (N, P): expected number of visits of patroller n to pose p from index
+    ``from_index`` to the end (the empirical state-visitation frequency of Eq. 10)."""
+    return occupancy(rollouts, n_poses)[from_index:].sum(axis=0)
