@@ -71,6 +71,7 @@ def run_episode(
     frames: bool = False,
     ascii: bool = False,
     overlay: Callable[[PatrolWorld], dict[str, Any]] | None = None,
+    observer: Callable[[PatrolWorld], None] | None = None,
 ) -> EpisodeSummary:
     """Run one episode from ``numpy.random.default_rng(seed)``.
 
@@ -83,6 +84,8 @@ def run_episode(
         log_path: write an episode log there (JSON Lines, see docs/log-format.md).
         frames / ascii: keep an RGB / text frame per step (for GIFs and terminal replays).
         overlay: extra ``render_rgb`` keyword arguments per frame (e.g. ``plan=``, ``occupancy=``).
+        observer: called with the world at the start and after every step (for evaluation:
+            it may read the ground truth, which ``subject_policy`` must not).
     """
     world = PatrolWorld(model, observability=observability)
     world.reset(np.random.default_rng(seed))
@@ -109,6 +112,8 @@ def run_episode(
     try:
         t = 0
         while True:
+            if observer is not None:
+                observer(world)
             if frames:
                 summary.frames.append(_frame(world, overlay))
             if ascii:

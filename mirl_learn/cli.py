@@ -1,8 +1,9 @@
 """The ``mirl`` command line.
 
-``mirl demo`` runs one episode (L observes, then walks the shortest path to a goal) and
-writes its log and an animated GIF; ``mirl record`` writes observation logs with L
-waiting at its vantage point. Run ``mirl COMMAND --help`` for the options.
+``mirl penetrate`` runs one trial (L observes, learns, plans, goes) and writes its log and
+an animated GIF; ``mirl fit`` learns from episode logs; ``mirl record`` writes observation
+logs with L waiting at its vantage point; ``mirl demo`` runs one episode in which L takes
+the shortest path. Run ``mirl COMMAND --help`` for the options.
 """
 
 from __future__ import annotations
@@ -149,6 +150,108 @@ def cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_penetrate(args: argparse.Namespace) -> int:
+    from mirl_learn.trial import run_trial
+
+    cfg = _config(args)
+    out = Path(args.out)
+    result = run_trial(
+        cfg,
+        args.method,
+        observe_steps=args.observe_steps,
+        seed=args.seed,
+        log_path=out / "episode.jsonl",
+        gif_path=None if args.no_gif else out / "episode.gif",
+    )
+    d = result.as_dict()
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    obs = "line of sight" if d["observability"] is None else f"{d['observability']:.0%}"
+    print(
+        f"mirl penetrate: {d['method']} on {d['config']} (seed {d['seed']}, observability {obs}, observed {d['observe_steps']} steps)"
+    )
+    went = f"left S at t={d['go_time']}" if d["go_time"] is not None else "never found a safe start"
+    print(f"  outcome: {d['outcome'].upper()} after {d['steps']} steps; L {went} ({d['rounds']} fit(s))")
+    if d["lba"] is not None:
+        per = ", ".join(f"{k} {v:.1%}" for k, v in d["lba"].items() if k != "joint")
+        print(f"  learned behaviour accuracy: joint {d['lba']['joint']:.1%} ({per}); equilibrium {d['equilibrium']}")
+    if d["prediction"]:
+        ahead = ", ".join(f"+{k}: {d['prediction'][k]:.2f}" for k in (1, 5, 10, 20) if k < len(d["prediction"]))
+        print(f"  predicted probability of the patrollers' true cells, by steps ahead: {ahead}")
+    t = d["timings"]
+    print(f"  time: learning {t['learn_s']:.2f} s, planning {t['plan_s']:.2f} s, whole trial {t['total_s']:.2f} s")
+    for note in d["notes"]:
+        print(f"  note: {note}")
+    print(f"  log: {d['log']}")
+    if d["gif"]:
+        print(f"  animation: {d['gif']}")
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from mirl_learn.methods import get_method
+    from mirl_learn.metrics import behaviour_accuracy
+    from mirl_learn.observations import concatenate, from_log
+
+    logs = [read_episode_log(p) for p in args.logs]
+    header_cfg = EnvConfig.from_dict(logs[0].header["config"], source=f"{args.logs[0]} (header config)")
+    cfg = load_config(args.config) if args.config else header_cfg
+    model = world_model(cfg)
+    observations = [from_log(model, log, steps=args.steps) for log in logs]
+    obs = concatenate(observations)
+    method = get_method(args.method)
+    if not method.learns:
+        raise ValueError(f"method {args.method!r} learns nothing; use mirl or mirl-interaction")
+    learned = method.learn(model, obs)
+    truth = all(log.has_truth for log in logs)
+    out = {
+        "method": args.method,
+        "logs": [str(p) for p in args.logs],
+        "steps": obs.n_steps,
+        "pairs": [len(p) for p in obs.pairs],
+        "interactions_seen": len(obs.interactions),
+        "weights": {
+            a: dict(zip(model.feature_names, map(float, w), strict=True))
+            for a, w in zip(model.agents, learned.weights, strict=True)
+        }
+        if learned.weights is not None
+        else None,
+        "equilibrium": None if learned.equilibrium is None else list(learned.equilibrium),
+        "equilibrium_weights": [round(float(w), 4) for w in learned.equilibrium_weights],
+        "lba": behaviour_accuracy(model, learned) if truth else None,
+        "seconds": round(learned.seconds, 3),
+        "notes": learned.notes,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(
+        f"mirl fit: {args.method} on {len(logs)} log(s), {obs.n_steps} steps, pairs {out['pairs']}, {len(obs.interactions)} interaction(s) seen"
+    )
+    for agent, w in (out["weights"] or {}).items():
+        print(f"  {agent}: " + ", ".join(f"{k} {v:+.3f}" for k, v in w.items()))
+    if out["equilibrium"]:
+        cands = ", ".join(
+            f"{'/'.join(e)} {w:.2f}" for e, w in zip(learned.equilibria, out["equilibrium_weights"], strict=True)
+        )
+        print(f"  equilibrium: {'/'.join(out['equilibrium'])} (candidates: {cands})")
+    if out["lba"] is not None:
+        print(
+            "  learned behaviour accuracy (ground truth in the logs): "
+            + ", ".join(f"{k} {v:.1%}" for k, v in out["lba"].items())
+        )
+    else:
+        print("  no ground truth in the logs: accuracy not computed")
+    print(f"  time: {out['seconds']:.2f} s")
+    for note in learned.notes:
+        print(f"  note: {note}")
+    del np
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mirl", description="Multi-robot IRL under occlusion with interactions.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -157,6 +260,25 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--config", default="hallway", help="a shipped config name or a YAML path (default: hallway)")
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
+
+    from mirl_learn.methods import available_methods
+
+    p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
+    world_args(p)
+    p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
+    p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
+    p.add_argument("--out", default="runs/penetrate", help="output directory (default runs/penetrate)")
+    p.add_argument("--no-gif", action="store_true", help="do not write the animation")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_penetrate)
+
+    p = sub.add_parser("fit", help="learn the patrollers' rewards from episode logs")
+    p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world")
+    p.add_argument("--config", default=None, help="config of the world (default: the one in the first log's header)")
+    p.add_argument("--method", default="mirl-interaction", choices=["mirl", "mirl-interaction"])
+    p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
     world_args(p)

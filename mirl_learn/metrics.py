@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["near_optimal_agreement", "policy_agreement"]
+from mirl_env.interaction import MACROS
+
+if TYPE_CHECKING:
+    from mirl_env.world import WorldModel
+    from mirl_learn.methods import Learned
+
+__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement"]
 
 
 def _select(n: int, states: npt.ArrayLike | None, weights: npt.ArrayLike | None) -> npt.NDArray[np.float64]:
@@ -55,3 +63,39 @@ def near_optimal_agreement(
     ok = Q[np.arange(len(learned)), learned] >= Q.max(axis=1) - tol
     w = _select(len(learned), states, weights)
     return float((w * ok).sum() / w.sum())
+
+
+def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
+    """Learned behaviour accuracy (the paper, Sec. 5.1), per patroller and joint.
+
+    The share of all states at which the learned behaviour prescribes the true action:
+    every pose of each patroller (its policy), plus every *interaction state*, a pair of
+    poses ``(p, q)`` of the two patrollers that triggers an interaction, where each robot's
+    action is the first action of the equilibrium macro. A method that models interactions
+    prescribes its (most weighted) learned equilibrium there; one that does not, its
+    policies. Per patroller: its own decisions; joint: all of them. No rescaling.
+    """
+    true_pi = np.asarray(model.true_policy)
+    pi = np.asarray(learned.policies)
+    N = true_pi.shape[0]
+    partners = model.partners.tocoo()
+    p, q = partners.row, partners.col
+    true_eq = tuple(model.config.interaction.equilibrium)
+    true_first = [int(MACROS[s][0]) for s in true_eq]
+    learned_eq = learned.equilibrium if learned.interactions else None
+    agree = np.zeros(N)
+    total = np.zeros(N)
+    for n in range(N):
+        agree[n] = float((pi[n] == true_pi[n]).sum())
+        total[n] = float(len(true_pi[n]))
+    if N >= 2 and model.config.interaction.enabled and len(p):
+        for role, poses in ((0, p), (1, q)):
+            if learned_eq is not None:
+                hits = np.full(len(poses), int(MACROS[learned_eq[role]][0]) == true_first[role])
+            else:
+                hits = pi[role][poses] == true_first[role]
+            agree[role] += float(hits.sum())
+            total[role] += float(len(poses))
+    out = {name: float(agree[n] / total[n]) for n, name in enumerate(model.agents)}
+    out["joint"] = float(agree.sum() / total.sum())
+    return out

@@ -182,3 +182,41 @@ def _pose_or_error(model: WorldModel, log: EpisodeLog, rc: Sequence[int], t: int
         return model.patroller.pose(int(rc[0]), int(rc[1]), int(rc[2]))
     except ValueError as exc:
         raise LogError(log.path, t + 2, f"a sighting at t={t} is not a patroller pose of this map: {exc}") from None
+
+
+def concatenate(observations: Sequence[Observations]) -> Observations:
+    """Several observation windows (e.g. several logs) as one: their sightings end to end
+    with an unseen step between them, so that no observed move crosses from one to the next.
+    (A learner then treats them as one long window: an approximation at the seams.)"""
+    if not observations:
+        raise ValueError("no observations to concatenate")
+    if len(observations) == 1:
+        return observations[0]
+    first = observations[0]
+    if any(
+        o.n_patrollers != first.n_patrollers or o.observed_states.shape != first.observed_states.shape
+        for o in observations
+    ):
+        raise ValueError("observations of different worlds cannot be concatenated")
+    gap = np.full((first.n_patrollers, 1), -1, dtype=np.int64)
+    parts, offset = [], 0
+    pairs: list[list[np.ndarray]] = [[] for _ in range(first.n_patrollers)]
+    times: list[list[np.ndarray]] = [[] for _ in range(first.n_patrollers)]
+    inside: list[list[np.ndarray]] = [[] for _ in range(first.n_patrollers)]
+    interactions = []
+    for o in observations:
+        parts += [o.sightings, gap]
+        for n in range(first.n_patrollers):
+            pairs[n].append(o.pairs[n])
+            times[n].append(o.pair_times[n] + offset)
+            inside[n].append(o.in_interaction[n])
+        interactions += [ObservedInteraction(i.t + offset, i.agents, i.profile) for i in o.interactions]
+        offset += o.sightings.shape[1] + 1
+    return Observations(
+        sightings=np.concatenate(parts[:-1], axis=1),
+        pairs=[np.concatenate(p) for p in pairs],
+        pair_times=[np.concatenate(t) for t in times],
+        in_interaction=[np.concatenate(i) for i in inside],
+        observed_states=np.logical_or.reduce([o.observed_states for o in observations]),
+        interactions=interactions,
+    )

@@ -8,8 +8,10 @@ mIRL*+Interaction mixes its candidate equilibria).
 
 Each patroller starts from a known pose at a known time (its last, or first, sighting) or,
 if it was never seen, uniformly over the hallway poses; before its start time it does not
-move or interact. Rollouts can be *conditioned* on what L did not see: a rollout that puts
-a patroller on a visible cell at a time when L saw no patroller there is given weight 0.
+move or interact. Rollouts can be *conditioned* on what L did not see: after the last
+sightings L saw no patroller on its visible cells, so a rollout that puts one there is
+replaced, at that step, by a copy of a consistent rollout (a particle filter's resampling,
+which keeps all B rollouts useful).
 """
 
 from __future__ import annotations
@@ -37,13 +39,14 @@ class Rollouts:
     Attributes:
         poses: ``poses[b, i, n]``, (B, steps + 1, N): pose of patroller n at time ``t0 + i``
             in rollout b; -1 before the patroller's start time.
-        weights: ``w[b]``, (B,), summing to one (uniform unless conditioned).
+        weights: ``w[b]``, (B,), summing to one (uniform: conditioning resamples).
         t0: time of index 0.
         interacting: ``interacting[b, i, n]``, (B, steps, N) bool: whether patroller n ran an
             interaction macro on the step from ``t0 + i`` to ``t0 + i + 1``.
         executed: ``executed[b, i, n]``, (B, steps, N): the action patroller n executed on
             that step (-1 while inactive).
-        consistent: False when conditioning rejected every rollout (weights fell back to uniform).
+        consistent: False when, at some step, conditioning found no consistent rollout
+            (they were then kept as they were).
     """
 
     poses: npt.NDArray[np.int64]
@@ -95,8 +98,8 @@ def simulate(
         rollout_equilibria: ``eq[b]``, (B,): the candidate each rollout follows, instead
             of drawing them from ``equilibrium_weights`` (e.g. equal blocks per candidate).
         unseen_cells: ``seen[c]``, (C,) bool over patroller cells: the cells L watches.
-            With ``condition_until``, rollouts that put a patroller on such a cell after its
-            start time and up to ``condition_until`` (when L saw nothing there) get weight 0.
+            With ``condition_until``, rollouts are conditioned on L having seen no patroller
+            there after each patroller's start time, up to ``condition_until``.
     """
     pi = np.asarray(policies, dtype=np.int64)
     P = model.patroller.n_poses
@@ -157,6 +160,13 @@ def simulate(
     macro_s = np.zeros((B, N), dtype=np.int64)  # strategy index of the running macro
     partner = np.full((B, N), -1, dtype=np.int64)
     cooldown = {(i, j): np.zeros(B, dtype=np.int64) for i in range(N) for j in range(i + 1, N)}
+    seen = None
+    consistent = True
+    cond_until = -1 if condition_until is None else int(condition_until)
+    if unseen_cells is not None and condition_until is not None:
+        seen = np.asarray(unseen_cells, dtype=bool)
+        if seen.shape != (model.patroller.n_cells,):
+            raise ValueError(f"unseen_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
     pi_flat = pi.ravel()
     offsets = np.arange(N)[None, :] * P
     uniforms = rng.random((steps, B, N))
@@ -199,23 +209,25 @@ def simulate(
             if begin[n] == t + 1:
                 activate(n)
         poses[:, i + 1] = cur
+        if seen is not None and t + 1 <= cond_until:
+            # L saw no patroller on its visible cells at t + 1: rollouts that put one there
+            # are replaced by copies of consistent ones (resampling keeps B particles)
+            started = (begin < t + 1)[None, :] & (cur >= 0)
+            bad = (seen[np.maximum(cur, 0) >> 2] & started).any(axis=1)
+            if bad.any():
+                good = np.flatnonzero(~bad)
+                if len(good):
+                    src = good[rng.integers(0, len(good), size=int(bad.sum()))]
+                    dst = np.flatnonzero(bad)
+                    for arr in (poses, inter, exe):
+                        arr[dst] = arr[src]
+                    for arr in (cur, macro_k, macro_s, partner, eq):
+                        arr[dst] = arr[src]
+                    for cool in cooldown.values():
+                        cool[dst] = cool[src]
+                else:
+                    consistent = False
     weights = np.full(B, 1.0 / B)
-    consistent = True
-    if unseen_cells is not None and condition_until is not None:
-        seen = np.asarray(unseen_cells, dtype=bool)
-        if seen.shape != (model.patroller.n_cells,):
-            raise ValueError(f"unseen_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
-        ok = np.ones(B, dtype=bool)
-        last = min(condition_until - t0, steps)
-        for n in range(N):
-            first = begin[n] - t0 + 1
-            if last >= first:
-                window = poses[:, first : last + 1, n]
-                ok &= ~(seen[np.maximum(window, 0) >> 2] & (window >= 0)).any(axis=1)
-        if ok.any():
-            weights = ok / ok.sum()
-        else:
-            consistent = False
     return Rollouts(poses=poses, weights=weights, t0=t0, interacting=inter, executed=exe, consistent=consistent)
 
 
@@ -229,7 +241,7 @@ def occupancy(rollouts: Rollouts, n_poses: int) -> npt.NDArray[np.float64]:
     index = slot[valid] * n_poses + flat[valid]
     w = np.broadcast_to(rollouts.weights[:, None], flat.shape)[valid]
     counts = np.bincount(index, weights=w, minlength=T1 * N * n_poses).astype(np.float64)
-    return counts.reshape(T1, N, n_poses)
+    return np.minimum(counts, 1.0).reshape(T1, N, n_poses)  # sums of weights may round past 1
 
 
 def visit_counts(rollouts: Rollouts, n_poses: int, *, from_index: int = 0) -> npt.NDArray[np.float64]:

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The main job: one episode on the hallway map, a printed summary, a log and an animated GIF
-# in runs/demo/. Arguments go to `mirl demo` (try --ascii, --config office, --seed 3).
+# The main job: one penetration trial (L observes, learns with mIRL*+Interaction, plans, goes)
+# on the hallway: a summary, runs/penetrate/episode.jsonl and episode.gif. Arguments go to
+# `mirl penetrate` (try --method known-policy, --config office, --observability 0.3, --seed 3).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 "$root/scripts/venv.sh"
 cd "$root"
-exec .venv/bin/mirl demo "$@"
+exec .venv/bin/mirl penetrate "$@"
