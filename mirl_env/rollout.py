@@ -21,7 +21,7 @@ from mirl_env.logs import EpisodeLogWriter
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.world import PatrolWorld, WorldModel
 
-__all__ = ["EpisodeSummary", "SubjectPolicy", "run_episode", "wait_at_start"]
+__all__ = ["EpisodeSummary", "SubjectPolicy", "demonstrations", "run_episode", "sightings", "wait_at_start"]
 
 #: Chooses the subject's action from the world (read its public state: ``t``, ``subject``,
 #: ``seen_now``, ``last_seen``; the patrollers' true poses are not the subject's to use).
@@ -186,3 +186,34 @@ def _text(world: PatrolWorld) -> str:
         visible=world.model.visible(world.observability),
         detected=world.detected,
     )
+
+
+def sightings(
+    model: WorldModel, steps: int, *, seed: int | None, observability: float | None = None
+) -> npt.NDArray[np.int64]:
+    """``seen[n, t]``, (N, steps + 1): patroller n's pose when L (waiting at S) sees it at
+    time t, else -1. What L's record of an observation window looks like."""
+    world = PatrolWorld(model, observability=observability)
+    world.reset(np.random.default_rng(seed))
+    seen = np.full((world.n, steps + 1), -1, dtype=np.int64)
+    for t in range(steps + 1):
+        for n, (pose, visible) in enumerate(zip(world.patrollers, world.seen_now, strict=True)):
+            if visible:
+                seen[n, t] = pose
+        if t < steps:
+            world.step(None, Action.STOP)
+    return seen
+
+
+def demonstrations(model: WorldModel, steps: int, *, seed: int | None, patroller: int = 0) -> npt.NDArray[np.int64]:
+    """Fully observed (pose, executed action) rows of one patroller over ``steps`` steps,
+    shape (M, 2), leaving out the steps of interaction macros (its policy did not choose them)."""
+    world = PatrolWorld(model)
+    world.reset(np.random.default_rng(seed))
+    rows = []
+    for _ in range(steps):
+        pose = world.patrollers[patroller]
+        result = world.step(None, Action.STOP)
+        if not any(patroller in i.agents for i in result.interactions):
+            rows.append((pose, result.executed[patroller]))
+    return np.array(rows, dtype=np.int64).reshape(-1, 2)

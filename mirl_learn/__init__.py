@@ -8,7 +8,12 @@ from mirl_learn.features import policy_feature_expectations, trajectory_feature_
 from mirl_learn.games import NormalFormGame, corridor_game, pure_nash_equilibria
 from mirl_learn.maxent import IRLResult, maxent_irl
 from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.metrics import near_optimal_agreement, policy_agreement
+from mirl_learn.methods import Learned, Method, available_methods, get_method, register_method
+from mirl_learn.metrics import behaviour_accuracy, near_optimal_agreement, policy_agreement
+from mirl_learn.mirl import MultiIRLResult, mirl_interaction, mirl_star
+from mirl_learn.observations import Observations, from_log, from_sightings
+from mirl_learn.planner import Plan, plan, watch_from_poses
+from mirl_learn.projection import occupancy, simulate
 from mirl_learn.solvers import (
     greedy_policy,
     policy_evaluation,
@@ -17,23 +22,43 @@ from mirl_learn.solvers import (
     state_visitation,
     value_iteration,
 )
+from mirl_learn.trial import TrialResult, run_trial
 
 __all__ = [
     "IRLResult",
+    "Learned",
+    "Method",
+    "MultiIRLResult",
     "NormalFormGame",
+    "Observations",
+    "Plan",
     "TabularMDP",
+    "TrialResult",
+    "available_methods",
+    "behaviour_accuracy",
     "corridor_game",
+    "from_log",
+    "from_sightings",
+    "get_method",
     "greedy_policy",
     "maxent_irl",
+    "mirl_interaction",
+    "mirl_star",
     "near_optimal_agreement",
+    "occupancy",
     "patroller_mdp",
+    "plan",
     "policy_agreement",
     "policy_evaluation",
     "policy_feature_expectations",
     "pure_nash_equilibria",
+    "register_method",
+    "run_trial",
+    "simulate",
     "soft_value_iteration",
     "state_action_visitation",
     "state_visitation",
     "trajectory_feature_counts",
     "value_iteration",
+    "watch_from_poses",
 ]

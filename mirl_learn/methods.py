@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.world import WorldModel
-from mirl_learn.mirl import mirl_interaction, mirl_star
+from mirl_learn.mirl import mirl_interaction, mirl_star, most_weighted
 from mirl_learn.observations import Observations
 
 __all__ = ["Learned", "Method", "available_methods", "get_method", "register_method"]
@@ -53,9 +53,8 @@ class Learned:
 
     @property
     def equilibrium(self) -> tuple[str, str] | None:
-        if not self.equilibria:
-            return None
-        return self.equilibria[int(np.argmax(self.equilibrium_weights))]
+        """The most weighted candidate equilibrium, or None."""
+        return most_weighted(self.equilibria, self.equilibrium_weights)
 
 
 class Method:

@@ -46,7 +46,7 @@ from mirl_learn.observations import Observations
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
-__all__ = ["MultiIRLResult", "candidate_equilibria", "mirl_interaction", "mirl_star"]
+__all__ = ["MultiIRLResult", "candidate_equilibria", "mirl_interaction", "mirl_star", "most_weighted"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -79,9 +79,14 @@ class MultiIRLResult:
     @property
     def equilibrium(self) -> tuple[str, str] | None:
         """The most weighted candidate equilibrium, or None."""
-        if not self.equilibria:
-            return None
-        return self.equilibria[int(np.argmax(self.equilibrium_weights))]
+        return most_weighted(self.equilibria, self.equilibrium_weights)
+
+
+def most_weighted(equilibria: Sequence[tuple[str, str]], weights: npt.ArrayLike) -> tuple[str, str] | None:
+    """The candidate with the largest weight (None without candidates)."""
+    if not len(equilibria):
+        return None
+    return equilibria[int(np.argmax(np.asarray(weights)))]
 
 
 def candidate_equilibria(obs: Observations) -> list[tuple[str, str]]:

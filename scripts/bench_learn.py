@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 import mirl_env
-from mirl_env.constants import Action
 from mirl_env.maps import office_floor
-from mirl_env.world import PatrolWorld, world_model
+from mirl_env.rollout import demonstrations
+from mirl_env.world import world_model
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import TabularMDP, patroller_mdp
 from mirl_learn.solvers import soft_value_iteration, state_visitation, value_iteration
@@ -68,18 +68,6 @@ def median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
-
-
-def demonstrations(model, steps: int, seed: int = 0) -> np.ndarray:
-    world = PatrolWorld(model)
-    world.reset(np.random.default_rng(seed))
-    rows = []
-    for _ in range(steps):
-        pose = world.patrollers[0]
-        result = world.step(None, Action.STOP)
-        if not any(0 in i.agents for i in result.interactions):
-            rows.append((pose, result.executed[0]))
-    return np.array(rows)
 
 
 def imitation_ms(mdp: TabularMDP, anchor: Path | None, repeats: int) -> tuple[float | None, str]:
@@ -130,7 +118,7 @@ def main() -> None:
             vi = 1e3 * median_time(lambda disc=disc: value_iteration(disc), args.repeats)
             irl_s = None
             if args.irl_max_states >= S:
-                demos = demonstrations(model, 2000)
+                demos = demonstrations(model, 2000, seed=0)
                 irl_s = maxent_irl(disc, model.phi, demos).seconds
             rows.append(
                 {

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import mirl_env
-from mirl_env.constants import GOAL, HALLWAY, Action
-from mirl_env.world import PatrolWorld
+from mirl_env.constants import GOAL, HALLWAY
+from mirl_env.rollout import demonstrations
 from mirl_learn.maxent import maxent_irl, soft_policy_gradient
 from mirl_learn.mdp import patroller_mdp
 from mirl_learn.metrics import near_optimal_agreement, policy_agreement
@@ -19,17 +19,8 @@ def hallway():
 
 
 def _observe(model, steps: int, seed: int) -> np.ndarray:
-    """(state, executed action) of patroller 0 over ``steps`` fully observed steps, leaving
-    out the steps of interaction macros (which its own policy did not choose)."""
-    world = PatrolWorld(model)
-    world.reset(np.random.default_rng(seed))
-    rows = []
-    for _ in range(steps):
-        pose = world.patrollers[0]
-        result = world.step(None, Action.STOP)
-        if not any(0 in i.agents for i in result.interactions):
-            rows.append((pose, result.executed[0]))
-    return np.array(rows)
+    """(state, executed action) of patroller 0 over ``steps`` fully observed steps."""
+    return demonstrations(model, steps, seed=seed)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
