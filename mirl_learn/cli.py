@@ -162,8 +162,12 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
         seed=args.seed,
         log_path=out / "episode.jsonl",
         gif_path=None if args.no_gif else out / "episode.gif",
+        ascii=args.ascii,
     )
     d = result.as_dict()
+    if args.ascii:
+        for t, frame in enumerate(result.ascii_frames):
+            print(f"--- t={t}\n{frame}")
     if args.json:
         print(json.dumps(d))
         return 0
@@ -268,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
     p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
     p.add_argument("--out", default="runs/penetrate", help="output directory (default runs/penetrate)")
+    p.add_argument("--ascii", action="store_true", help="print every frame as text")
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=cmd_penetrate)

@@ -56,6 +56,7 @@ class TrialResult:
     notes: list[str] = field(default_factory=list)
     log: str | None = None
     gif: str | None = None
+    ascii_frames: list[str] = field(default_factory=list, repr=False)
 
     @property
     def success(self) -> bool:
@@ -246,6 +247,7 @@ def run_trial(
     log_path: str | Path | None = None,
     gif_path: str | Path | None = None,
     fps: float = 6.0,
+    ascii: bool = False,
     agent_options: dict[str, Any] | None = None,
     method_options: dict[str, Any] | None = None,
 ) -> TrialResult:
@@ -253,7 +255,8 @@ def run_trial(
 
     The episode (patrollers and L's noise) is seeded by ``seed``; L's own choices by a
     generator spawned from it. ``log_path`` / ``gif_path`` write the episode log and an
-    animation (visible cells, predicted watch, L's plan, the outcome).
+    animation (visible cells, predicted watch, L's plan, the outcome); ``ascii`` keeps a
+    text frame per step in ``TrialResult.ascii_frames``.
     """
     cfg = EnvConfig.load(config) if isinstance(config, str) else config
     if observability is not None:
@@ -279,6 +282,7 @@ def run_trial(
         log_path=log_path,
         overwrite=True,
         frames=gif_path is not None,
+        ascii=ascii,
         overlay=agent.overlay,
         observer=observer,
     )
@@ -309,4 +313,5 @@ def run_trial(
         notes=agent.notes,
         log=None if summary.log_path is None else str(summary.log_path),
         gif=gif,
+        ascii_frames=summary.ascii_frames,
     )
