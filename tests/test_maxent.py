@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import mirl_env
-from mirl_env.constants import GOAL, HALLWAY
 from mirl_env.rollout import demonstrations
 from mirl_learn.maxent import maxent_irl, soft_policy_gradient
 from mirl_learn.mdp import patroller_mdp
@@ -29,19 +28,10 @@ def test_recovers_the_true_policy_from_2000_steps(hallway, seed):
     result = maxent_irl(patroller_mdp(hallway, 0), hallway.phi, demos)
     assert result.converged
     assert np.isfinite(result.weights).all()
-    pat = hallway.patroller
-    hall = np.isin(hallway.grid_map.chars[pat.cells[:, 0], pat.cells[:, 1]], [HALLWAY, GOAL])[pat.pose_cell]
-    visits = np.bincount(demos[:, 0], minlength=pat.n_poses)
-    # on the patrolled states the learned policy is optimal for the true reward (ties count
-    # either way: facing a wall in the corridor, left and right are equally good)
-    assert near_optimal_agreement(result.policy, hallway.true_Q[0], states=hall) >= 0.95
-    # ...and on at least 95% of the steps the patroller makes
-    assert near_optimal_agreement(result.policy, hallway.true_Q[0], weights=visits) >= 0.95
-    # where the truth has a clear preference, the learned action is the true policy's own
-    Q = hallway.true_Q[0]
-    gap = np.sort(Q, axis=1)[:, -1] - np.sort(Q, axis=1)[:, -2]
-    clear = hall & (gap > 1e-2)
-    assert policy_agreement(result.policy, hallway.true_policy[0], states=clear) >= 0.95
+    # the criterion: the same action as the true policy on at least 95% of the states
+    assert policy_agreement(result.policy, hallway.true_policy[0]) >= 0.95
+    # and an optimal action for the true reward (ties either way) on at least 98%
+    assert near_optimal_agreement(result.policy, hallway.true_Q[0]) >= 0.98
     # the weights point the right way: moving pays, turning around mid-corridor does not
     moved, _, turn_other = result.weights
     assert moved > 0 > turn_other
