@@ -355,7 +355,9 @@ class PatrolWorld:
                     interactions.append(Interaction(pair, self._profile, k, self._macro_len))
                 if k + 1 >= self._macro_len:
                     self._in_macro[i] = None
-                    self._cooldown[(min(i, partner), max(i, partner))] = self._cooldown_len
+                    # +1: the count goes down at the end of this very step, so the pair then
+                    # sits out exactly `cooldown` steps
+                    self._cooldown[(min(i, partner), max(i, partner))] = self._cooldown_len + 1
                 else:
                     self._in_macro[i] = (partner, role, k + 1)
         nxt = self._next_p

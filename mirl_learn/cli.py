@@ -3,7 +3,8 @@
 ``mirl penetrate`` runs one trial (L observes, learns, plans, goes) and writes its log and
 an animated GIF; ``mirl fit`` learns from episode logs; ``mirl record`` writes observation
 logs with L waiting at its vantage point; ``mirl demo`` runs one episode in which L takes
-the shortest path. Run ``mirl COMMAND --help`` for the options.
+the shortest path; ``mirl train-rl`` trains a stable-baselines3 baseline on L's gym env.
+Run ``mirl COMMAND --help`` for the options.
 """
 
 from __future__ import annotations
@@ -25,8 +26,18 @@ from mirl_env.render import write_gif
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, world_model
 from mirl_learn.paths import shortest_path_policy
+from mirl_learn.rl import RLDependencyError
 
-USER_ERRORS = (ConfigError, MapError, LogError, FileNotFoundError, FileExistsError, ValueError)
+USER_ERRORS = (
+    ConfigError,
+    MapError,
+    LogError,
+    FileNotFoundError,
+    FileExistsError,
+    ValueError,
+    RuntimeError,
+    RLDependencyError,
+)
 
 
 def _observability(text: str) -> float:
@@ -46,6 +57,40 @@ def _nonneg(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, got {v}")
+    return v
+
+
+def _positive(text: str) -> int:
+    v = _nonneg(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
+    return v
+
+
+def _positive_steps(text: str) -> int:
+    v = _nonneg(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {v}")
+    return v
+
+
+def _shaping(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {v}")
+    return v
+
+
+def _json_object(text: str) -> dict:
+    try:
+        v = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({exc})") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"ent_coef\": 0.01}}', got {text!r}")
     return v
 
 
@@ -158,11 +203,13 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
     result = run_trial(
         cfg,
         args.method,
+        method_options={"model": args.model} if args.model is not None else None,
         observe_steps=args.observe_steps,
         seed=args.seed,
         log_path=out / "episode.jsonl",
         gif_path=None if args.no_gif else out / "episode.gif",
         ascii=args.ascii,
+        agent_options={"planner": args.planner},
     )
     d = result.as_dict()
     if args.ascii:
@@ -256,6 +303,71 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from mirl_learn.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    counts = run_sweep(
+        spec, args.out, backend=args.backend, workers=args.workers, address=args.address, progress=not args.quiet
+    )
+    print(
+        f"sweep {spec.name}: {counts['ran']} trial(s) run now, {counts['already_done']} already in {args.out}/results.csv, "
+        f"{counts['failed']} failed, of {counts['total']} ({counts['seconds']} s)"
+    )
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from mirl_learn.plots import draw_figures
+
+    out = draw_figures(args.dir)
+    print(out["summary"])
+    print(f"wrote {len(out['files'])} file(s) to {args.dir}")
+    return 0
+
+
+def cmd_train_rl(args: argparse.Namespace) -> int:
+    from mirl_learn.rl import evaluate_rl, train_rl
+
+    name = args.env.rsplit("/", 1)[-1]
+    obs = "los" if args.observability is None else f"{args.observability:g}"
+    out = Path(args.out) if args.out else Path("runs/rl") / f"{name}-{args.algo}-obs{obs}-s{args.seed}"
+    t0 = time.perf_counter()
+    train_rl(
+        args.env,
+        args.algo,
+        args.timesteps,
+        args.seed,
+        args.observability,
+        out,
+        n_envs=args.n_envs,
+        vec_env=args.vec_env,
+        progress=not args.quiet,
+        overwrite=args.overwrite,
+        shaping=args.shaping,
+        **args.algo_kwargs,
+    )
+    seconds = time.perf_counter() - t0
+    ev = None
+    eval_seed = args.seed + 1 if args.eval_seed is None else args.eval_seed
+    if args.eval_episodes:
+        ev = evaluate_rl(out, n_episodes=args.eval_episodes, seed=eval_seed)
+    if args.json:
+        print(json.dumps({"out": str(out), "seconds": round(seconds, 2), "evaluation": ev and ev.as_dict()}))
+        return 0
+    at = "line of sight" if args.observability is None else f"observability {args.observability:g}"
+    print(
+        f"mirl train-rl: {args.algo} on {args.env} at {at} (seed {args.seed}), {args.timesteps} steps in {seconds:.1f} s"
+    )
+    print(f"  model: {out / 'model.zip'}")
+    print(f"  env options: {out / 'env.json'}")
+    if (out / "tb").is_dir():
+        print(f"  TensorBoard logs: {out / 'tb'} (tensorboard --logdir {out / 'tb'})")
+    if ev is not None:
+        print(f"  evaluation: {ev.summary()}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mirl", description="Multi-robot IRL under occlusion with interactions.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -271,9 +383,16 @@ def build_parser() -> argparse.ArgumentParser:
     world_args(p)
     p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
     p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
+    p.add_argument("--model", default=None, help="with --method rl: a directory written by `mirl train-rl`")
     p.add_argument("--out", default="runs/penetrate", help="output directory (default runs/penetrate)")
     p.add_argument("--ascii", action="store_true", help="print every frame as text")
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
+    p.add_argument(
+        "--planner",
+        choices=["routes", "mdp"],
+        default="routes",
+        help="routes: shortest routes scored rollout by rollout (default); mdp: the paper's time-indexed MDP",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=cmd_penetrate)
 
@@ -284,6 +403,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("sweep", help="run a sweep spec's trials (resumable) into DIR/results.csv")
+    p.add_argument("spec", help="a sweep spec (YAML), e.g. configs/sweeps/paper-hallway.yaml")
+    p.add_argument("--out", required=True, help="results directory; rerun the same command to resume")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="process pool (default) or Ray")
+    p.add_argument("--workers", type=_positive, default=1, help="parallel trials (default 1)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")
+    p.add_argument("dir", help="a sweep's results directory (holding results.csv)")
+    p.set_defaults(func=cmd_plot)
+
+    from mirl_learn.rl import ALGOS
+
+    p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
+    p.add_argument(
+        "--env", default="mirl/Penetrate-Hallway-v0", help="Gymnasium id (default mirl/Penetrate-Hallway-v0)"
+    )
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="default ppo")
+    p.add_argument("--timesteps", type=_positive_steps, default=100_000, help="env steps to train (default 100000)")
+    p.add_argument("--seed", type=_nonneg, default=0, help="seed of torch, numpy, the algorithm and the envs")
+    p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+    p.add_argument("--out", default=None, help="output directory (default runs/rl/ENV-ALGO-obsP-sSEED)")
+    p.add_argument("--n-envs", type=_positive_steps, default=1, help="parallel envs (default 1)")
+    p.add_argument(
+        "--vec-env", choices=["dummy", "subproc"], default="dummy", help="in-process (default) or subprocesses"
+    )
+    p.add_argument(
+        "--shaping", type=_shaping, default=0.0, help="goal-distance potential shaping scale (default 0: none)"
+    )
+    p.add_argument(
+        "--algo-kwargs", type=_json_object, default={}, help="algorithm options as JSON, e.g. '{\"ent_coef\": 0.01}'"
+    )
+    p.add_argument("--eval-episodes", type=_nonneg, default=20, help="episodes of the closing evaluation (0: none)")
+    p.add_argument("--eval-seed", type=_nonneg, default=None, help="seed of the evaluation (default SEED + 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace a model already in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_train_rl)
 
     p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
     world_args(p)

@@ -3,7 +3,9 @@
 A method turns what L observed into a model of the patrollers (:class:`Learned`): their
 policies and how they interact. The trial then projects that model forward, plans and acts.
 ``random`` learns nothing and does not plan: it leaves at a random time along the
-shortest path.
+shortest path. ``rl`` neither learns nor plans: a trained stable-baselines3 agent
+(``mirl train-rl``) chooses L's every action from the env's observation vector
+(:attr:`Method.acts`).
 
 Add your own with :func:`register_method`::
 
@@ -65,6 +67,9 @@ class Method:
     learns: ClassVar[bool] = True
     #: Whether the trial projects and plans with what it learned (``random`` does not).
     plans: ClassVar[bool] = True
+    #: Whether the method chooses L's actions itself (:meth:`act`), from t=0, instead of the
+    #: trial's observe-learn-plan loop.
+    acts: ClassVar[bool] = False
 
     def __init__(self, **options: Any):
         unknown = set(options) - set(self.option_names())
@@ -77,6 +82,14 @@ class Method:
         return []
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
+        raise NotImplementedError
+
+    def bind(self, model: WorldModel) -> None:
+        """Called once by the trial with its world before the episode (methods that act)."""
+
+    def act(self, observation: npt.NDArray[np.float32], action_mask: npt.NDArray[np.int8] | None = None) -> int:
+        """L's action from the subject observation (``subject_observation(world)``, the gym
+        env's vector) and the action mask; only for methods with ``acts = True``."""
         raise NotImplementedError
 
 
@@ -170,3 +183,41 @@ class MIRLInteraction(Method):
             seconds=time.perf_counter() - t0,
             notes=r.notes,
         )
+
+
+@register_method("rl")
+class RLAgent(Method):
+    """A model-free agent trained by ``mirl train-rl`` (option ``model``: its output directory).
+
+    It sees what the gym env gives L (the observation vector) and acts from t=0, with
+    ``deterministic`` (default True) actions; it decides itself how long to wait at S, so a
+    trial's ``observe_steps`` does not hold it back. A model trained for another map,
+    observability or time limit than the trial's is refused (ValueError).
+    """
+
+    learns = False
+    plans = False
+    acts = True
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        if "model" not in options:
+            raise ValueError("method 'rl' needs the option model=DIR, a directory written by `mirl train-rl`")
+        self._actor: Any = None
+
+    @classmethod
+    def option_names(cls) -> list[str]:
+        return ["model", "deterministic"]
+
+    def bind(self, model: WorldModel) -> None:
+        from mirl_learn.rl import RLActor
+
+        self._actor = RLActor(self.options["model"], model, deterministic=bool(self.options.get("deterministic", True)))
+
+    def act(self, observation: npt.NDArray[np.float32], action_mask: npt.NDArray[np.int8] | None = None) -> int:
+        if self._actor is None:
+            raise RuntimeError("method 'rl' acts only after bind(model)")
+        return int(self._actor.act(observation, action_mask))
+
+    def learn(self, model: WorldModel, obs: Observations) -> Learned:
+        return Learned(policies=np.asarray(model.true_policy) * 0, interactions=False)

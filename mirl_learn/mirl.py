@@ -6,8 +6,8 @@ gradient of the maximum-entropy Lagrangian (Sec. 2.1-2.2) with Nelder-Mead:
     f_n(theta) = sqrt( (sum_{(s, a) observed} Q_theta(s, a) - V_theta(s))^2        (Eq. 5)
                        + |E_theta[features on Obs(S)] - phi_hat|^2 )               (Eq. 8)
 
-``Q_theta, V_theta`` are the optimal values of the reward ``phi @ theta`` (value iteration);
-the policy is its greedy policy. Weights are compared on the unit sphere (a reward's
+``Q_theta, V_theta`` are the optimal values of the reward ``phi @ theta`` (policy
+iteration); the policy is its greedy policy. Weights are compared on the unit sphere (a reward's
 scale does not change its policy). The expected features count, as the observed ones do,
 the moves L could see: a step from an observed state to an observed state, with the
 executed action (the noise model turns the policy's intended action into it).

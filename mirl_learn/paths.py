@@ -9,11 +9,12 @@ from scipy.sparse.csgraph import shortest_path
 
 from mirl_env.world import WorldModel
 
-__all__ = ["goal_distance", "shortest_path_policy"]
+__all__ = ["goal_distance", "path_poses", "shortest_path_policy"]
 
 
-def goal_distance(model: WorldModel) -> npt.NDArray[np.float64]:
-    """``dist[pose]``: fewest noiseless actions from each subject pose to any goal, shape (Ps,).
+def goal_distance(model: WorldModel, goals: frozenset[int] | None = None) -> npt.NDArray[np.float64]:
+    """``dist[pose]``: fewest noiseless actions from each subject pose to any goal (or to the
+    subject cells ``goals``), shape (Ps,).
 
     ``inf`` where no goal can be reached. Computed by scipy's Dijkstra on the reversed
     ``next_pose`` graph of the subject, from a virtual node joined to every goal pose.
@@ -23,7 +24,8 @@ def goal_distance(model: WorldModel) -> npt.NDArray[np.float64]:
     src = np.repeat(np.arange(P), A)
     dst = nxt.ravel()
     moving = src != dst
-    goal_poses = np.array([c * 4 + h for c in sorted(model.goal_cells) for h in range(4)], dtype=np.int64)
+    targets = model.goal_cells if goals is None else goals
+    goal_poses = np.array([c * 4 + h for c in sorted(targets) for h in range(4)], dtype=np.int64)
     # reversed edges dst -> src, plus a virtual node P -> every goal pose at cost 0 (stored as tiny weight)
     rows = np.concatenate([dst[moving], np.full(len(goal_poses), P)])
     cols = np.concatenate([src[moving], goal_poses])
@@ -33,15 +35,27 @@ def goal_distance(model: WorldModel) -> npt.NDArray[np.float64]:
     return np.where(np.isfinite(dist), np.round(dist), np.inf)
 
 
-def shortest_path_policy(model: WorldModel) -> npt.NDArray[np.int64]:
-    """``pi[pose]``: an action that most shortens the noiseless path to a goal, shape (Ps,).
+def shortest_path_policy(model: WorldModel, goals: frozenset[int] | None = None) -> npt.NDArray[np.int64]:
+    """``pi[pose]``: an action that most shortens the noiseless path to a goal (or to the
+    subject cells ``goals``), shape (Ps,).
 
     Ties go to the lowest action index (FORWARD first). At a goal the action is STOP.
     """
-    dist = goal_distance(model)
+    dist = goal_distance(model, goals)
     nxt = model.subject.next_pose
     after = dist[nxt]  # (Ps, A)
     pi = np.argmin(after, axis=1)
     at_goal = np.isin(model.subject.pose_cell, sorted(model.goal_cells))
     pi[at_goal] = 1
     return pi
+
+
+def path_poses(model: WorldModel, policy: npt.NDArray[np.int64], start: int, *, limit: int = 10_000) -> list[int]:
+    """The noiseless poses from ``start`` under ``policy`` until a goal cell (inclusive)."""
+    poses = [int(start)]
+    nxt = model.subject.next_pose
+    while (poses[-1] >> 2) not in model.goal_cells:
+        if len(poses) > limit:
+            raise ValueError("the policy does not reach a goal")
+        poses.append(int(nxt[poses[-1], policy[poses[-1]]]))
+    return poses

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Set
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -336,3 +336,80 @@ def watch_from_poses(model: WatchModel, poses_prob: npt.ArrayLike) -> FloatArray
     per = np.asarray(D.T @ flat.T).T  # per[(t, n), c] = sum_p occ[t, n, p] * detects[p, c]
     per = np.clip(per, 0.0, 1.0).reshape(Tp1, N, Cs)
     return 1.0 - np.prod(1.0 - per, axis=1)
+
+
+@dataclass(frozen=True)
+class RoutePlan:
+    """The best (start time, goal) for a fixed shortest route, scored against projections.
+
+    Attributes:
+        go_time: time index (from now) at which L should leave.
+        goal: the goal cell (subject cell id) of the route.
+        policy: ``pi[pose]``, (Ps,): the shortest-path policy to that goal.
+        poses: the route's noiseless poses, from the start pose to the goal.
+        success: ``p[g, tau]``, (G, W+1): the probability of getting through, per goal and start time.
+        p_success: the best of them.
+    """
+
+    go_time: int
+    goal: int
+    policy: IntArray
+    poses: list[int]
+    success: FloatArray
+    p_success: float
+
+    @property
+    def value(self) -> float:
+        """+1 for the goal, -1 when caught: ``2 p - 1`` (the route cannot time out)."""
+        return 2.0 * self.p_success - 1.0
+
+    def should_go(self) -> bool:
+        return self.value > 0.0
+
+
+def plan_routes(
+    model: Any, poses: npt.ArrayLike, weights: npt.ArrayLike, *, window: int, start_pose: int | None = None
+) -> RoutePlan:
+    """Score the shortest route to each goal, for every start time in ``[0, window]``,
+    against joint projected rollouts, rollout by rollout.
+
+    Unlike :func:`plan`, whose caught state is entered step by step with the marginal
+    probability that some patroller watches the cell (independent across steps), this keeps
+    the correlations of each rollout: a patroller that would see L on five consecutive steps
+    counts once. It plans less (fixed routes, noiseless) and judges better.
+
+    Args:
+        poses: ``poses[b, i, n]``, (B, T+1, N): patroller poses at time index i from now
+            (-1: inactive), e.g. ``Rollouts.poses[:, now - t0:]``.
+        weights: ``w[b]``, (B,).
+        window: latest start time index.
+    """
+    from mirl_learn.paths import path_poses, shortest_path_policy
+
+    roll = np.asarray(poses, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    B, T1, N = roll.shape
+    start = model.subject_start if start_pose is None else int(start_pose)
+    detects = model.detects.toarray() if sp.issparse(model.detects) else np.asarray(model.detects, dtype=bool)
+    goals = sorted(model.goal_cells)
+    success = np.zeros((len(goals), window + 1))
+    routes = []
+    for g, goal in enumerate(goals):
+        policy = shortest_path_policy(model, frozenset({goal}))
+        route = path_poses(model, policy, start)
+        routes.append((policy, route))
+        cells = np.array([p >> 2 for p in route[1:]], dtype=np.int64)  # L's cell at steps 1..L
+        L = len(cells)
+        taus = np.arange(window + 1)
+        times = taus[:, None] + np.arange(1, L + 1)[None, :]  # (W+1, L)
+        valid = times < T1
+        t_idx = np.minimum(times, T1 - 1)
+        caught = np.zeros((B, window + 1), dtype=bool)
+        for n in range(N):
+            pat = roll[:, t_idx, n]  # (B, W+1, L)
+            seen = detects[np.maximum(pat, 0), cells[None, None, :]] & (pat >= 0) & valid[None]
+            caught |= seen.any(axis=2)
+        success[g] = (w[:, None] * ~caught).sum(axis=0) * valid.all(axis=1)  # routes past the horizon score 0
+    best_g, best_tau = (int(i) for i in np.unravel_index(int(np.argmax(success)), success.shape))
+    policy, route = routes[best_g]
+    return RoutePlan(best_tau, goals[best_g], policy, route, success, float(success[best_g, best_tau]))

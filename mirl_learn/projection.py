@@ -197,7 +197,7 @@ def simulate(
             if done.any():
                 for (a, b), cool in cooldown.items():
                     ended = done[:, a] & (partner[:, a] == b)
-                    cool[ended] = cooldown_len
+                    cool[ended] = cooldown_len + 1  # as in PatrolWorld: `cooldown` whole steps
                 macro_k[done] = -1
                 partner[done] = -1
         for cool in cooldown.values():

@@ -8,6 +8,11 @@ best start time in the window if the start state's value is positive, else keep
 observing and try again, until the episode's time limit. While it waits, L re-projects
 and re-plans every ``replan_every`` steps (fresh sightings sharpen the projection; this
 is cheap) and learns again every ``relearn_every`` steps (with the longer record).
+
+A method that acts itself (``Method.acts``, e.g. ``rl``) replaces that loop: from t=0 it
+chooses every action from ``subject_observation(world)``, the vector the gym env gives L,
+and the action mask; ``observe_steps`` is recorded but does not hold it back (it was
+trained to decide for itself when to leave S).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy.typing as npt
 
 from mirl_env.config import EnvConfig
 from mirl_env.constants import Action
+from mirl_env.envs._common import action_mask, subject_observation
 from mirl_env.render import write_gif
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, world_model
@@ -29,7 +35,7 @@ from mirl_learn.methods import Learned, Method, get_method
 from mirl_learn.metrics import behaviour_accuracy
 from mirl_learn.observations import from_sightings
 from mirl_learn.paths import shortest_path_policy
-from mirl_learn.planner import Plan, plan, watch_from_poses
+from mirl_learn.planner import Plan, RoutePlan, plan, plan_routes, watch_from_poses
 from mirl_learn.projection import occupancy, simulate
 
 __all__ = ["SubjectAgent", "TrialResult", "run_trial"]
@@ -95,6 +101,35 @@ class TrialResult:
         }
 
 
+@dataclass(frozen=True)
+class _Schedule:
+    """A route plan as a time-indexed policy: STOP at S until the go time, then the route's
+    shortest-path policy (which also recovers from L's own slips)."""
+
+    policy: npt.NDArray[np.int64]  # (H, Ps)
+    value: float
+    cells: list[tuple[int, int, int]]
+
+    @classmethod
+    def from_route(cls, model: WorldModel, route: RoutePlan, *, slack: int) -> _Schedule:
+        H = route.go_time + len(route.poses) + slack
+        policy = np.tile(route.policy, (H, 1))
+        policy[: route.go_time] = int(Action.STOP)
+        rc = model.subject.pose_rc
+        cells = [(route.go_time + k, int(rc[p, 0]), int(rc[p, 1])) for k, p in enumerate(route.poses)]
+        return cls(policy, route.value, cells)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.policy.shape[0])
+
+    def should_go(self) -> bool:
+        return self.value > 0.0
+
+    def path(self) -> list[tuple[int, int, int]]:
+        return self.cells
+
+
 class SubjectAgent:
     """L's decision loop, as a subject policy for :func:`mirl_env.rollout.run_episode`.
 
@@ -107,6 +142,10 @@ class SubjectAgent:
         replan_every: steps between two plans while L waits.
         relearn_every: steps between two fits while L waits.
         n_rollouts: projections per plan.
+        planner: ``"mdp"``, the paper's time-indexed MDP (caught with the per-step marginal
+            watch probability), or ``"routes"``, the shortest route to each goal at every start
+            time, scored rollout by rollout (:func:`~mirl_learn.planner.plan_routes`; keeps the
+            projection's correlations over time, so it is far less pessimistic).
     """
 
     def __init__(
@@ -121,7 +160,11 @@ class SubjectAgent:
         replan_every: int = 5,
         relearn_every: int = 100,
         n_rollouts: int = 400,
+        planner: str = "routes",
     ):
+        if planner not in ("mdp", "routes"):
+            raise ValueError(f"planner must be 'mdp' or 'routes', got {planner!r}")
+        self.planner = planner
         self.model = model
         self.method = method
         self.observe_steps = observe_steps
@@ -134,7 +177,7 @@ class SubjectAgent:
         self.n_rollouts = n_rollouts
         self.sightings: list[list[int]] = []
         self.next_decision = observe_steps
-        self.plan: Plan | None = None
+        self.plan: Plan | _Schedule | None = None
         self.plan_t0: int | None = None
         self.go_time: int | None = None
         self.learned: Learned | None = None
@@ -144,8 +187,10 @@ class SubjectAgent:
         self.learn_seconds = 0.0
         self.plan_seconds = 0.0
         self.notes: list[str] = []
-        self._shortest = shortest_path_policy(model) if not method.plans else None
+        self._shortest = shortest_path_policy(model) if not method.plans and not method.acts else None
         self._random_go: int | None = None
+        if method.acts:
+            method.bind(model)
 
     # what L sees --------------------------------------------------------------------------
     def _record(self, world: PatrolWorld) -> None:
@@ -155,6 +200,11 @@ class SubjectAgent:
     def __call__(self, world: PatrolWorld) -> int:
         self._record(world)
         t = world.t
+        if self.method.acts:  # e.g. a trained RL agent: the gym env's observation in, an action out
+            action = self.method.act(subject_observation(world), action_mask(world._next_s, world.subject))
+            if self.go_time is None and action != Action.STOP:
+                self.go_time = t
+            return action
         if self._shortest is not None:  # the random baseline
             if self._random_go is None and t >= self.next_decision:
                 self._random_go = t + int(self.rng.integers(0, self.window + 1))
@@ -213,7 +263,14 @@ class SubjectAgent:
         )
         occ = occupancy(rollouts, model.patroller.n_poses)[t - begin :]  # (horizon+1, N, P) from now
         watch = watch_from_poses(model, occ)
-        candidate = plan(model, watch, start_pose=world.subject)
+        candidate: Plan | _Schedule
+        if self.planner == "mdp":
+            candidate = plan(model, watch, start_pose=world.subject)
+        else:
+            route = plan_routes(
+                model, rollouts.poses[:, t - begin :], rollouts.weights, window=self.window, start_pose=world.subject
+            )
+            candidate = _Schedule.from_route(model, route, slack=self.plan_horizon)
         self.plan_seconds += time.perf_counter() - t1
         if candidate.should_go():
             self.plan, self.plan_t0, self.watch = candidate, t, watch

@@ -390,3 +390,63 @@ def test_bad_noise_raises():
         plan(m, watch, noise=np.eye(4))
     with pytest.raises(ValueError, match="summing to 1"):
         plan(m, watch, noise=np.full((5, 5), 0.5))
+
+
+# --- plan_routes: shortest routes scored rollout by rollout ----------------------------------------
+
+
+def _hallway_model():
+    import mirl_env
+
+    return mirl_env.world_model(mirl_env.load_config("hallway"))
+
+
+def test_routes_keep_the_correlation_of_a_watching_patroller():
+    """A patroller that, in 30% of rollouts, stands facing L's whole way out for the entire
+    window catches L in exactly those rollouts: success 0.7, where independent per-step
+    risks would multiply to far less."""
+    from mirl_learn.planner import plan_routes
+
+    model = _hallway_model()
+    pat = model.patroller
+    B, T = 10, 80
+    poses = np.full((B, T + 1, 2), pat.pose(16, 8, 3), dtype=np.int64)  # both parked far away, facing west
+    poses[:3, :, 0] = pat.pose(8, 1, 1)  # in 3 of 10 rollouts patroller 0 sits at the door, facing L's room
+    route = plan_routes(model, poses, np.full(B, 0.1), window=10)
+    assert route.p_success == pytest.approx(0.7)
+    assert route.should_go()
+    assert route.poses[0] == model.subject_start
+    assert (route.poses[-1] >> 2) in model.goal_cells
+
+
+def test_routes_pick_the_unwatched_goal_and_wait_for_a_clear_window():
+    from mirl_learn.planner import plan_routes
+
+    model = _hallway_model()
+    pat = model.patroller
+    B, T = 4, 120
+    top_end, bottom_end = pat.pose(0, 7, 3), pat.pose(16, 7, 3)  # near each goal, facing west along the arm
+    poses = np.full((B, T + 1, 2), -1, dtype=np.int64)
+    poses[:, :, 0] = top_end  # the top arm is always watched
+    poses[:, :, 1] = bottom_end
+    poses[:, 30:, 1] = pat.pose(0, 1, 0)  # the bottom patroller leaves at t = 30 for the far corner
+    route = plan_routes(model, poses, np.full(B, 0.25), window=40)
+    goal_rc = tuple(int(v) for v in model.subject.cells[route.goal])
+    assert goal_rc == (16, 8)
+    g = sorted(model.goal_cells).index(route.goal)
+    assert route.success[g, 0] == 0.0  # leaving now meets the patroller still on the bottom arm
+    assert route.go_time > 0  # so it waits for the arm to clear...
+    assert route.success[g, : route.go_time].max() < 1.0  # ...exactly until leaving is safe
+    assert route.p_success == pytest.approx(1.0)
+    assert route.success.shape == (2, 41)
+
+
+def test_routes_never_go_when_every_route_is_watched():
+    from mirl_learn.planner import plan_routes
+
+    model = _hallway_model()
+    pat = model.patroller
+    poses = np.full((5, 100, 2), pat.pose(8, 1, 1), dtype=np.int64)  # both at the door, facing the room
+    route = plan_routes(model, poses, np.full(5, 0.2), window=20)
+    assert route.p_success == 0.0
+    assert not route.should_go()

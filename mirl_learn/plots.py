@@ -1,0 +1,220 @@
+"""The paper's figures and a summary table from a sweep's results (``mirl plot DIR``).
+
+* Fig. 6: learned behaviour accuracy against observability, mIRL* and mIRL*+Interaction,
+  mean and one standard deviation;
+* Fig. 7a: success rate against learned behaviour accuracy (binned);
+* Fig. 7b / 7c: success rate against observability / observation time for the four
+  methods, with 95% Wilson intervals;
+* ``summary.md``: success rates with intervals per map, method and observability, and the
+  paired t-test of accuracy (mIRL*+Interaction against mIRL* on the same episodes) per map.
+
+Each figure is written as PNG and SVG into the results directory, atomically.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from mirl_env._io import atomic_open
+from mirl_learn.sweep import read_results
+
+__all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
+
+METHODS = ["known-policy", "mirl-interaction", "mirl", "random"]
+LABELS = {"known-policy": "KnownPolicy", "mirl-interaction": "mIRL*+Interaction", "mirl": "mIRL*", "random": "Random"}
+
+
+def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The 95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    d = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _f(value: str) -> float | None:
+    return None if value in ("", None) else float(value)
+
+
+def _ok(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    return [r for r in rows if not r.get("error")]
+
+
+def paired_accuracy_test(rows: Sequence[dict[str, str]], config: str) -> dict[str, Any] | None:
+    """Paired, two-tailed t-test of joint accuracy, mIRL*+Interaction against mIRL*, on the
+    same episodes (same config, observability, observation time and run)."""
+    acc: dict[str, dict[tuple[str, str, str], float]] = {"mirl": {}, "mirl-interaction": {}}
+    for r in rows:
+        if r["config"] == config and r["method"] in acc and _f(r["lba_joint"]) is not None:
+            acc[r["method"]][(r["observability"], r["observe_steps"], r["run"])] = float(r["lba_joint"])
+    keys = sorted(set(acc["mirl"]) & set(acc["mirl-interaction"]))
+    if len(keys) < 2:
+        return None
+    a = np.array([acc["mirl-interaction"][k] for k in keys])
+    b = np.array([acc["mirl"][k] for k in keys])
+    t = stats.ttest_rel(a, b)
+    return {
+        "n": len(keys),
+        "mean_interaction": float(a.mean()),
+        "mean_mirl": float(b.mean()),
+        "t": float(t.statistic),
+        "p": float(t.pvalue),
+    }
+
+
+def _save(fig: Any, directory: Path, name: str) -> list[Path]:
+    out = []
+    for ext in ("png", "svg"):
+        path = directory / f"{name}.{ext}"
+        with atomic_open(path) as fh:
+            fig.savefig(fh, format=ext, dpi=120, bbox_inches="tight")
+        out.append(path)
+    return out
+
+
+def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) -> None:
+    for method in METHODS:
+        groups: dict[float, list[int]] = defaultdict(list)
+        for r in rows:
+            if r["method"] == method and _f(r[factor]) is not None:
+                groups[float(r[factor])].append(int(r["success"]))
+        if not groups:
+            continue
+        xs = sorted(groups)
+        ps = [float(np.mean(groups[x])) for x in xs]
+        ci = [wilson(sum(groups[x]), len(groups[x])) for x in xs]
+        lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
+        hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
+        ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=LABELS[method])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+
+
+def draw_figures(directory: str | Path) -> dict[str, Any]:
+    """Draw every figure and the summary for ``DIR/results.csv``; returns what was written."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise RuntimeError('mirl plot needs matplotlib: pip install "mirl[plot]"') from None
+    directory = Path(directory)
+    rows = _ok(read_results(directory))
+    if not rows:
+        raise ValueError(f"{directory / 'results.csv'} has no successful trials to plot")
+    written: list[Path] = []
+    configs = sorted({r["config"] for r in rows})
+    for config in configs:
+        sub = [r for r in rows if r["config"] == config]
+        # Fig. 6
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for method in ("mirl-interaction", "mirl"):
+            groups: dict[float, list[float]] = defaultdict(list)
+            for r in sub:
+                if r["method"] == method and _f(r["lba_joint"]) is not None and _f(r["observability"]) is not None:
+                    groups[float(r["observability"])].append(float(r["lba_joint"]))
+            if groups:
+                xs = sorted(groups)
+                ax.errorbar(
+                    xs,
+                    [np.mean(groups[x]) for x in xs],
+                    yerr=[np.std(groups[x]) for x in xs],
+                    marker="o",
+                    capsize=3,
+                    label=LABELS[method],
+                )
+        ax.set_xlabel("degree of observability")
+        ax.set_ylabel("learned behaviour accuracy")
+        ax.set_title(f"Fig. 6 ({config})")
+        ax.legend(fontsize=8)
+        written += _save(fig, directory, f"fig6-accuracy-{config}")
+        plt.close(fig)
+        # Fig. 7a
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        bins = np.linspace(0, 1, 11)
+        for method in ("mirl-interaction", "mirl"):
+            pts = [
+                (float(r["lba_joint"]), int(r["success"]))
+                for r in sub
+                if r["method"] == method and _f(r["lba_joint"]) is not None
+            ]
+            if not pts:
+                continue
+            acc, suc = np.array(pts).T
+            idx = np.clip(np.digitize(acc, bins) - 1, 0, len(bins) - 2)
+            xs, ys = [], []
+            for b in sorted(set(idx.tolist())):
+                xs.append(float((bins[b] + bins[b + 1]) / 2))
+                ys.append(float(suc[idx == b].mean()))
+            ax.plot(xs, ys, marker="o", label=LABELS[method])
+        ax.set_xlabel("learned behaviour accuracy")
+        ax.set_ylabel("success rate")
+        ax.set_ylim(0, 1)
+        ax.set_title(f"Fig. 7a ({config})")
+        ax.legend(fontsize=8)
+        written += _save(fig, directory, f"fig7a-success-vs-accuracy-{config}")
+        plt.close(fig)
+        for name, factor, label in (
+            ("fig7b-success-vs-observability", "observability", "degree of observability"),
+            ("fig7c-success-vs-time", "observe_steps", "observation time (steps)"),
+        ):
+            fig, ax = plt.subplots(figsize=(5, 3.5))
+            _rate_plot(ax, sub, factor, label)
+            ax.set_title(f"{name.split('-')[0].replace('fig', 'Fig. ')} ({config})")
+            written += _save(fig, directory, f"{name}-{config}")
+            plt.close(fig)
+    summary = _summary(rows, configs)
+    with atomic_open(directory / "summary.md") as fh:
+        fh.write(summary.encode())
+    written.append(directory / "summary.md")
+    return {"files": [str(p) for p in written], "summary": summary}
+
+
+def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
+    lines = ["# Sweep summary", ""]
+    for config in configs:
+        sub = [r for r in rows if r["config"] == config]
+        lines += [
+            f"## {config}",
+            "",
+            "| method | observability | trials | success | 95% interval | detected | mean accuracy |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        keys = sorted(
+            {(r["method"], r["observability"]) for r in sub},
+            key=lambda k: (METHODS.index(k[0]) if k[0] in METHODS else 9, k[1]),
+        )
+        for method, obs in keys:
+            g = [r for r in sub if r["method"] == method and r["observability"] == obs]
+            s = sum(int(r["success"]) for r in g)
+            lo, hi = wilson(s, len(g))
+            det = sum(int(r["detected"]) for r in g) / len(g)
+            accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
+            acc = f"{np.mean(accs):.3f}" if accs else "-"
+            lines.append(
+                f"| {LABELS.get(method, method)} | {obs or 'line of sight'} | {len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {det:.3f} | {acc} |"
+            )
+        test = paired_accuracy_test(sub, config)
+        lines.append("")
+        if test:
+            lines.append(
+                f"Paired two-tailed t-test of accuracy, mIRL*+Interaction against mIRL* ({test['n']} paired episodes): "
+                f"means {test['mean_interaction']:.3f} and {test['mean_mirl']:.3f}, t = {test['t']:.2f}, p = {test['p']:.3g}."
+            )
+        else:
+            lines.append("No paired mIRL* / mIRL*+Interaction episodes for a t-test.")
+        lines.append("")
+    return "\n".join(lines)

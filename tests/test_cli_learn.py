@@ -1,0 +1,144 @@
+"""The learning side of the ``mirl`` command line: ``mirl penetrate`` and ``mirl fit`` (run in-process)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from mirl_env.logs import read_episode_log
+from mirl_learn.cli import main
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_json(stdout: str) -> dict:
+    lines = [line for line in stdout.splitlines() if line.strip()]
+    assert len(lines) == 1, stdout
+    return json.loads(lines[0])
+
+
+PENETRATE = ["penetrate", "--config", "hallway", "--method", "known-policy", "--observability", "0.3"]
+
+
+def test_penetrate_json_writes_log_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code, stdout, err = run(capsys, *PENETRATE, "--observe-steps", "60", "--seed", "0", "--json", "--out", str(out))
+    assert code == 0, err
+    d = one_json(stdout)
+    assert {"method", "seed", "observability", "observe_steps", "success", "detected", "lba", "timings"} <= set(d)
+    assert d["method"] == "known-policy"
+    assert d["seed"] == 0
+    assert d["observability"] == pytest.approx(0.3)
+    assert d["observe_steps"] == 60
+    assert d["lba"] is None
+    assert isinstance(d["success"], bool)
+    assert isinstance(d["detected"], bool)
+    assert {"learn_s", "plan_s", "total_s"} <= set(d["timings"])
+    log = read_episode_log(out / "episode.jsonl")
+    assert log.n_steps == d["steps"]
+    assert log.outcome == d["outcome"]
+    assert d["success"] == (log.outcome == "goal")
+    with Image.open(out / "episode.gif") as gif:
+        assert gif.format == "GIF"
+        assert gif.n_frames > 1
+
+
+def test_penetrate_summary_mentions_the_outcome(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code, stdout, err = run(
+        capsys, *PENETRATE[:4], "random", "--observe-steps", "30", "--seed", "4", "--out", str(out), "--no-gif"
+    )
+    assert code == 0, err
+    log = read_episode_log(out / "episode.jsonl")
+    assert "outcome" in stdout
+    assert log.outcome.lower() in stdout.lower()
+    assert "random" in stdout
+    assert str(out / "episode.jsonl") in stdout
+    assert not (out / "episode.gif").exists()
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    out = tmp_path_factory.mktemp("record")
+    code = main(["record", "--observability", "1.0", "--episodes", "2", "--steps", "300", "--out", str(out), "--quiet"])
+    assert code == 0
+    logs = sorted(out.glob("*.jsonl"))
+    assert len(logs) == 2
+    return logs
+
+
+def test_fit_prints_weights_and_accuracy(recorded: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    code, stdout, err = run(capsys, "fit", *map(str, recorded))
+    assert code == 0, err
+    assert "mirl fit" in stdout
+    for agent in ("patroller_0", "patroller_1"):
+        line = next(line for line in stdout.splitlines() if line.strip().startswith(agent))
+        assert "moved" in line  # a weight per feature
+    accuracy = [line for line in stdout.splitlines() if "accuracy" in line]
+    assert len(accuracy) == 1
+    assert "joint" in accuracy[0]
+    assert "%" in accuracy[0]
+    assert "equilibrium" in stdout
+
+
+def test_fit_json(recorded: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    code, stdout, err = run(capsys, "fit", *map(str, recorded), "--method", "mirl", "--json")
+    assert code == 0, err
+    d = one_json(stdout)
+    assert {"weights", "lba", "seconds"} <= set(d)
+    assert set(d["weights"]) == {"patroller_0", "patroller_1"}
+    for w in d["weights"].values():
+        assert set(w) == {"moved", "turn_around@ends", "turn_around@other"}
+        assert sum(v * v for v in w.values()) == pytest.approx(1.0)
+        assert w["moved"] > 0  # the patrollers plainly move
+    assert set(d["lba"]) == {"patroller_0", "patroller_1", "joint"}
+    assert d["lba"]["joint"] > 0.5
+    assert d["seconds"] >= 0
+    assert d["steps"] == 2 * 301  # two windows of 301 sightings, an unseen step between: 603 times
+    assert d["method"] == "mirl"
+
+
+def test_fit_on_a_corrupt_log_exits_2(tmp_path: Path, recorded: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.jsonl"
+    lines = recorded[0].read_text().splitlines(keepends=True)[:20]
+    lines[9] = "this is not json\n"
+    bad.write_text("".join(lines))
+    code, stdout, err = run(capsys, "fit", str(bad))
+    assert code == 2
+    assert "line 10" in err
+    assert str(bad) in err
+    assert "Traceback" not in err
+    assert not stdout.strip()
+
+
+def test_fit_on_a_missing_log_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, "fit", str(tmp_path / "missing.jsonl"))
+    assert code == 2
+    assert "missing.jsonl" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["penetrate", "--method", "nope"], "invalid choice"),
+        (["penetrate", "--observability", "1.5"], "observability"),
+        (["penetrate", "--observe-steps", "-3"], "observe-steps"),
+        (["fit", "x.jsonl", "--method", "known-policy"], "invalid choice"),
+        (["fit"], "logs"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_message(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert "Traceback" not in err

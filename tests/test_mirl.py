@@ -1,0 +1,139 @@
+"""mIRL* and mIRL*+Interaction (mirl_learn.mirl) on watching windows of the real world."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import ttest_rel
+
+import mirl_env
+from mirl_env.world import PatrolWorld, WorldModel
+from mirl_learn.methods import get_method
+from mirl_learn.metrics import behaviour_accuracy, policy_agreement
+from mirl_learn.mirl import MultiIRLResult, candidate_equilibria, mirl_interaction, mirl_star
+from mirl_learn.observations import Observations, from_sightings
+
+TABLE1_EQUILIBRIA = {
+    ("sidestep", "sidestep"),
+    ("sidestep", "turn_around"),
+    ("sidestep", "stop"),
+    ("turn_around", "sidestep"),
+    ("stop", "sidestep"),
+}
+
+
+def watch(f: float, steps: int, seed: int) -> tuple[WorldModel, Observations]:
+    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
+    world = PatrolWorld(model, observability=f)
+    world.reset(np.random.default_rng(seed))
+    sightings = np.full((world.n, steps + 1), -1, dtype=np.int64)
+    for t in range(steps + 1):
+        for n in range(world.n):
+            sightings[n, t] = world.patrollers[n] if world.seen_now[n] else -1
+        if t < steps:
+            world.step(None, 1)
+    return model, from_sightings(model, sightings, model.visible(f))
+
+
+def _well_formed(model: WorldModel, result: MultiIRLResult) -> None:
+    N, K, P = len(model.agents), model.phi.shape[2], model.patroller.n_poses
+    assert result.weights.shape == (N, K)
+    assert np.isfinite(result.weights).all()
+    assert np.allclose(np.linalg.norm(result.weights, axis=1), 1.0)
+    assert result.policies.shape == (N, P)
+    assert ((result.policies >= 0) & (result.policies < 5)).all()
+    assert np.isfinite(result.objective)
+    assert result.seconds >= 0
+
+
+@pytest.mark.expensive
+def test_full_observation_recovers_policies_and_equilibrium() -> None:
+    """Full observability, 600 steps, five seeded windows: on average over the ten fits the
+    policies agree with the truth on at least 90% of the 124 states, none below 80%, and
+    every fit names the true equilibrium. (Single fits can miss the turning direction at
+    the arms' walls, states where the truth is nearly indifferent: see the issue notes.)"""
+    agreements = []
+    for seed in range(5):
+        model, obs = watch(1.0, 600, seed=seed)
+        assert obs.interactions
+        result = mirl_interaction(model, obs)
+        _well_formed(model, result)
+        assert result.method == "mirl-interaction"
+        assert model.patroller.n_poses == 124
+        agreements += [policy_agreement(result.policies[n], model.true_policy[n]) for n in range(2)]
+        assert result.equilibrium == ("stop", "sidestep")
+        assert result.equilibrium_weights.sum() == pytest.approx(1.0)
+        assert not result.notes
+    assert np.mean(agreements) >= 0.9, agreements
+    assert min(agreements) >= 0.8, agreements
+    # mIRL* learns policies too, and models no equilibrium
+    star = mirl_star(model, obs)
+    _well_formed(model, star)
+    assert star.method == "mirl"
+    assert star.equilibria == []
+    assert star.equilibrium is None
+    assert min(policy_agreement(star.policies[n], model.true_policy[n]) for n in range(2)) >= 0.8
+
+
+@pytest.mark.expensive
+def test_interaction_model_beats_mirl_star_on_behaviour_accuracy() -> None:
+    joint_star, joint_inter, pol_star, pol_inter = [], [], [], []
+    for f in (0.3, 0.5):
+        for seed in range(10):
+            model, obs = watch(f, 200, seed)
+            star = get_method("mirl").learn(model, obs)
+            inter = get_method("mirl-interaction").learn(model, obs)
+            joint_star.append(behaviour_accuracy(model, star)["joint"])
+            joint_inter.append(behaviour_accuracy(model, inter)["joint"])
+            pol_star.append(np.mean([policy_agreement(star.policies[n], model.true_policy[n]) for n in range(2)]))
+            pol_inter.append(np.mean([policy_agreement(inter.policies[n], model.true_policy[n]) for n in range(2)]))
+    assert len(joint_star) == 20
+    diff = np.array(joint_inter) - np.array(joint_star)
+    test = ttest_rel(joint_inter, joint_star, alternative="greater")
+    summary = (
+        f"joint LBA: mIRL*+I {np.mean(joint_inter):.3f}, mIRL* {np.mean(joint_star):.3f}, "
+        f"mean paired difference {diff.mean():+.3f}, p={test.pvalue:.2g}; "
+        f"policy agreement: mIRL*+I {np.mean(pol_inter):.3f}, mIRL* {np.mean(pol_star):.3f}"
+    )
+    print(summary)
+    assert diff.mean() > 0, summary
+    assert test.pvalue < 0.05, summary
+    # on the policies alone the interaction model is not worse on average
+    assert np.mean(pol_inter) >= np.mean(pol_star) - 0.01, summary
+
+
+def test_candidate_equilibria_without_and_with_seen_interactions() -> None:
+    model, obs = watch(1.0, 300, seed=0)
+    sightings = obs.sightings.copy()
+    sightings[1, 1::2] = -1  # patroller_1 seen every other step only: no interaction can be read off
+    obs_none = from_sightings(model, sightings, model.visible(1.0))
+    assert obs.interactions
+    assert not obs_none.interactions
+    cands = candidate_equilibria(obs_none)
+    assert len(cands) == 5
+    assert set(cands) == TABLE1_EQUILIBRIA
+    assert candidate_equilibria(obs) == [("stop", "sidestep")]
+
+
+def test_never_seen_patrollers_fall_back_to_the_prior() -> None:
+    model, obs = watch(0.0, 100, seed=0)
+    assert (obs.sightings == -1).all()
+    for result in (mirl_star(model, obs), mirl_interaction(model, obs, rollouts_per_candidate=8)):
+        _well_formed(model, result)
+        for agent in model.agents:
+            assert any(agent in note and "never seen" in note for note in result.notes), result.notes
+    assert len(mirl_interaction(model, obs, rollouts_per_candidate=8).equilibria) == 5
+
+
+def test_one_patroller_never_seen() -> None:
+    model, obs = watch(1.0, 150, seed=1)
+    sightings = obs.sightings.copy()
+    sightings[0] = -1  # L never saw patroller_0
+    masked = from_sightings(model, sightings, model.visible(1.0))
+    for result in (mirl_star(model, masked), mirl_interaction(model, masked, rollouts_per_candidate=8)):
+        _well_formed(model, result)
+        assert len(result.notes) == 1
+        assert "patroller_0" in result.notes[0]
+        assert "never seen" in result.notes[0]
+        # the patroller L did see is still learned
+        assert policy_agreement(result.policies[1], model.true_policy[1]) >= 0.8
