@@ -67,13 +67,6 @@ def _positive(text: str) -> int:
     return v
 
 
-def _positive_steps(text: str) -> int:
-    v = _nonneg(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {v}")
-    return v
-
-
 def _shaping(text: str) -> float:
     try:
         v = float(text)
@@ -345,6 +338,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
         shaping=args.shaping,
+        env_kwargs=args.env_kwargs,
         **args.algo_kwargs,
     )
     seconds = time.perf_counter() - t0
@@ -424,11 +418,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--env", default="mirl/Penetrate-Hallway-v0", help="Gymnasium id (default mirl/Penetrate-Hallway-v0)"
     )
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="default ppo")
-    p.add_argument("--timesteps", type=_positive_steps, default=100_000, help="env steps to train (default 100000)")
+    p.add_argument("--timesteps", type=_positive, default=100_000, help="env steps to train (default 100000)")
     p.add_argument("--seed", type=_nonneg, default=0, help="seed of torch, numpy, the algorithm and the envs")
     p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
     p.add_argument("--out", default=None, help="output directory (default runs/rl/ENV-ALGO-obsP-sSEED)")
-    p.add_argument("--n-envs", type=_positive_steps, default=1, help="parallel envs (default 1)")
+    p.add_argument("--n-envs", type=_positive, default=1, help="parallel envs (default 1)")
     p.add_argument(
         "--vec-env", choices=["dummy", "subproc"], default="dummy", help="in-process (default) or subprocesses"
     )
@@ -437,6 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--algo-kwargs", type=_json_object, default={}, help="algorithm options as JSON, e.g. '{\"ent_coef\": 0.01}'"
+    )
+    p.add_argument(
+        "--env-kwargs", type=_json_object, default={}, help="more gym.make options as JSON (e.g. config overrides)"
     )
     p.add_argument("--eval-episodes", type=_nonneg, default=20, help="episodes of the closing evaluation (0: none)")
     p.add_argument("--eval-seed", type=_nonneg, default=None, help="seed of the evaluation (default SEED + 1)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -13,7 +14,7 @@ if TYPE_CHECKING:
     from mirl_env.world import WorldModel
     from mirl_learn.methods import Learned
 
-__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement"]
+__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement", "wilson"]
 
 
 def _select(n: int, states: npt.ArrayLike | None, weights: npt.ArrayLike | None) -> npt.NDArray[np.float64]:
@@ -99,3 +100,22 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     out = {name: float(agree[n] / total[n]) for n, name in enumerate(model.agents)}
     out["joint"] = float(agree.sum() / total.sum())
     return out
+
+
+def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95% for the default ``z``).
+
+    ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = successes/n``
+    (Wilson 1927). Returns ``(0.0, 1.0)`` when ``n == 0``.
+    """
+    if n < 0 or not 0 <= successes <= max(n, 0):
+        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends (no rounding residue)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return lo, hi

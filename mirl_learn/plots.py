@@ -13,7 +13,6 @@ Each figure is written as PNG and SVG into the results directory, atomically.
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,23 +22,13 @@ import numpy as np
 from scipy import stats
 
 from mirl_env._io import atomic_open
+from mirl_learn.metrics import wilson
 from mirl_learn.sweep import read_results
 
 __all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
 
 METHODS = ["known-policy", "mirl-interaction", "mirl", "random"]
 LABELS = {"known-policy": "KnownPolicy", "mirl-interaction": "mIRL*+Interaction", "mirl": "mIRL*", "random": "Random"}
-
-
-def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The 95% Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    d = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / d
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _f(value: str) -> float | None:

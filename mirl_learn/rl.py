@@ -46,6 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.world import WorldModel
+from mirl_learn.metrics import wilson
 
 __all__ = [
     "ALGOS",
@@ -70,8 +71,6 @@ MODEL_ZIP = "model.zip"
 ENV_JSON = "env.json"
 TB_DIR = "tb"
 ENV_JSON_FORMAT = "mirl-rl/1"
-#: z for a two-sided 95% interval.
-Z95 = 1.959963984540054
 
 
 class RLDependencyError(ImportError):
@@ -108,25 +107,6 @@ def _importable(env_id: str) -> str:
 
 
 # --- intervals -------------------------------------------------------------------------------------------
-
-
-def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (95% for the default ``z``).
-
-    ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = successes/n``
-    (Wilson 1927). Returns ``(0.0, 1.0)`` when ``n == 0``.
-    """
-    if n < 0 or not 0 <= successes <= max(n, 0):
-        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends (no rounding residue)
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
 
 
 # --- what a model was trained on --------------------------------------------------------------------------
@@ -288,7 +268,8 @@ def train_rl(
         observability: fraction of the patrolled cells L sees, or None for line of sight.
         out_dir: where ``model.zip``, ``env.json`` and ``tb/`` go.
         n_envs: parallel envs; vec_env: ``"dummy"`` (in-process, the fastest for this small
-            env) or ``"subproc"`` (one process each).
+            env) or ``"subproc"`` (one process each; called from a script, that script needs
+            the ``if __name__ == "__main__":`` guard, as with any multiprocessing start).
         progress: show a tqdm progress bar.
         env_kwargs: further ``gym.make`` options (e.g. ``max_steps``), recorded in env.json.
         shaping: scale of :class:`GoalShaping` during training (0, the default: none; the

@@ -67,8 +67,10 @@ def evaluate(argv: list[str]) -> int:
     p.add_argument("dir")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--env-kwargs", type=json.loads, default={}, help="gym.make options over env.json's, as JSON")
     args = p.parse_args(argv)
-    print(json.dumps(evaluate_rl(args.dir, n_episodes=args.episodes, seed=args.seed).as_dict()))
+    ev = evaluate_rl(args.dir, n_episodes=args.episodes, seed=args.seed, **args.env_kwargs)
+    print(json.dumps(ev.as_dict()))
     return 0
 
 

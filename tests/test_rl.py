@@ -293,6 +293,7 @@ def test_cli_train_rl_writes_model_env_json_and_logs(tmp_path: Path, capsys: pyt
     argv = ["train-rl", "--env", HALLWAY, "--algo", "ppo", "--timesteps", "256", "--seed", "2"]
     argv += ["--observability", "0.3", "--out", str(out), "--quiet", "--eval-episodes", "2"]
     argv += ["--algo-kwargs", '{"n_steps": 128, "batch_size": 64}', "--shaping", "0.5"]
+    argv += ["--env-kwargs", '{"subject__detection_reward": 0.0}']
     code = main(argv)
     stdout, err = capsys.readouterr()
     assert code == 0, err
@@ -302,6 +303,9 @@ def test_cli_train_rl_writes_model_env_json_and_logs(tmp_path: Path, capsys: pyt
     assert (meta["algo"], meta["seed"], meta["observability"]) == ("ppo", 2, 0.3)
     assert meta["algo_kwargs"]["n_steps"] == 128
     assert meta["shaping"] == {"kind": "goal-distance potential", "scale": 0.5, "gamma": 0.99}
+    assert meta["env_kwargs"] == {"observability": 0.3, "subject__detection_reward": 0.0}
+    assert meta["config"]["subject"]["detection_reward"] == 0.0
+    load_rl(out, gym.make(HALLWAY, observability=0.3))  # rewards differ, the observation does not: accepted
     assert str(out / "model.zip") in stdout
     assert str(out / "env.json") in stdout
     assert "evaluation: 2 episodes (seed 3)" in stdout
@@ -318,7 +322,7 @@ def test_cli_train_rl_writes_model_env_json_and_logs(tmp_path: Path, capsys: pyt
     [
         (["--algo", "a2c"], "invalid choice: 'a2c'"),
         (["--timesteps", "-5"], "expected a number >= 0"),
-        (["--timesteps", "0"], "expected a whole number >= 1"),
+        (["--timesteps", "0"], "expected a number >= 1"),
         (["--observability", "2"], "observability must be in [0, 1]"),
         (["--algo-kwargs", "[1]"], "expected a JSON object"),
         (["--shaping", "-1"], "expected a finite number >= 0"),
