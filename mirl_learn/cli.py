@@ -300,6 +300,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from mirl_learn.sweep import load_spec, run_sweep
 
     spec = load_spec(args.spec)
+    if args.runs_per_point is not None:  # a prefix of the full sweep: the same trials, ids and seeds
+        spec = spec.model_copy(update={"runs_per_point": args.runs_per_point})
     counts = run_sweep(
         spec, args.out, backend=args.backend, workers=args.workers, address=args.address, progress=not args.quiet
     )
@@ -404,6 +406,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="process pool (default) or Ray")
     p.add_argument("--workers", type=_positive, default=1, help="parallel trials (default 1)")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--runs-per-point",
+        type=_positive,
+        default=None,
+        help="run only the first N runs of each point (the same trials as the full sweep; rerun without it to extend)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 

@@ -168,3 +168,17 @@ def test_bad_backend_and_workers(tmp_path):
         run_sweep(spec, tmp_path / "x", backend="slurm", progress=False)
     with pytest.raises(ValueError, match="workers"):
         run_sweep(spec, tmp_path / "x", workers=0, progress=False)
+
+
+def test_cli_runs_per_point_is_a_prefix_of_the_full_sweep(tmp_path):
+    from mirl_learn.cli import main
+
+    spec_path = _spec(tmp_path, SMALL.replace("runs_per_point: 2", "runs_per_point: 3"))
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec_path), "--out", str(out), "--runs-per-point", "1", "--quiet"]) == 0
+    first = {r["trial_id"] for r in read_results(out)}
+    assert len(first) == 2
+    assert main(["sweep", str(spec_path), "--out", str(out), "--quiet"]) == 0
+    rows = read_results(out)
+    assert len(rows) == 6
+    assert first <= {r["trial_id"] for r in rows}
