@@ -1,0 +1,22 @@
+name: paper-office
+root_seed: 2014
+runs_per_point: 8
+factors:
+  config:
+  - office
+  method:
+  - known-policy
+  - random
+  - mirl
+  - mirl-interaction
+  observability:
+  - 0.14
+  - 0.29
+  - 0.43
+  - 0.71
+  - 1.0
+  observe_steps:
+  - 50
+  - 100
+  - 200
+method_options: {}
