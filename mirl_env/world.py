@@ -26,7 +26,7 @@ from mirl_env._mdp import value_iteration
 from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, PATROLLER_CELLS, SUBJECT_CELLS
 from mirl_env.features import feature_table
-from mirl_env.interaction import MACROS, STRATEGIES, interaction_partners, macro_length
+from mirl_env.interaction import MACROS, interaction_partners, macro_length
 from mirl_env.maps import GridMap, MapError, load_map
 from mirl_env.model import Motion, action_noise, compile_motion
 from mirl_env.sensing import detection_table, visible_cells
@@ -393,7 +393,3 @@ class PatrolWorld:
     def pose_rc(self, pose: int, *, subject: bool = False) -> tuple[int, int, int]:
         """(row, col, heading) of a patroller pose, or of a subject pose with ``subject=True``."""
         return (self._rc_s if subject else self._rc_p)[pose]
-
-
-def strategy_names() -> tuple[str, ...]:
-    return STRATEGIES

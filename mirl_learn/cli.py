@@ -234,8 +234,6 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from mirl_learn.methods import get_method
     from mirl_learn.metrics import behaviour_accuracy
     from mirl_learn.observations import concatenate, from_log
@@ -292,7 +290,6 @@ def cmd_fit(args: argparse.Namespace) -> int:
     print(f"  time: {out['seconds']:.2f} s")
     for note in learned.notes:
         print(f"  note: {note}")
-    del np
     return 0
 
 

@@ -154,7 +154,6 @@ def from_log(model: WorldModel, log: EpisodeLog, *, steps: int | None = None) ->
     seen_rc = log.seen  # (N, T, 3), -1 where unseen
     T = seen_rc.shape[1] if steps is None else min(steps, seen_rc.shape[1])
     seen = np.full((len(model.agents), T + 1), -1, dtype=np.int64)
-    pat = model.patroller
     for n in range(len(model.agents)):
         for t in range(T):
             r, c, h = seen_rc[n, t]
@@ -173,7 +172,6 @@ def from_log(model: WorldModel, log: EpisodeLog, *, steps: int | None = None) ->
     visible = np.zeros(model.grid_map.chars.shape, dtype=bool)
     cells = np.asarray(log.visible_cells, dtype=np.int64).reshape(-1, 2)
     visible[cells[:, 0], cells[:, 1]] = True
-    del pat
     return from_sightings(model, seen, visible)
 
 

@@ -289,7 +289,7 @@ class SubjectAgent:
                 cells = self.model.subject.cells
                 grid[cells[:, 0], cells[:, 1]] = self.watch[k]
                 out["occupancy"] = np.clip(grid, 0.0, 1.0)
-            if world.t < (self.go_time if self.go_time is not None else world.t + 1) or k >= 0:
+            if k >= 0:
                 out["plan"] = [(r, c) for _, r, c in self.plan.path()]
         return out
 
