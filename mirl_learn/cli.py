@@ -199,6 +199,7 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
         method_options={"model": args.model} if args.model is not None else None,
         observe_steps=args.observe_steps,
         seed=args.seed,
+        max_steps=args.max_steps,
         log_path=out / "episode.jsonl",
         gif_path=None if args.no_gif else out / "episode.gif",
         ascii=args.ascii,
@@ -376,6 +377,12 @@ def build_parser() -> argparse.ArgumentParser:
     world_args(p)
     p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
     p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
+    p.add_argument(
+        "--max-steps",
+        type=_positive,
+        default=None,
+        help="episode limit, observation included (default: the config's max_steps)",
+    )
     p.add_argument("--model", default=None, help="with --method rl: a directory written by `mirl train-rl`")
     p.add_argument("--out", default="runs/penetrate", help="output directory (default runs/penetrate)")
     p.add_argument("--ascii", action="store_true", help="print every frame as text")

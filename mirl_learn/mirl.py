@@ -3,14 +3,28 @@
 Both learn each patroller's reward weights from what L saw, by minimising the norm of the
 gradient of the maximum-entropy Lagrangian (Sec. 2.1-2.2) with Nelder-Mead:
 
-    f_n(theta) = sqrt( (sum_{(s, a) observed} Q_theta(s, a) - V_theta(s))^2        (Eq. 5)
-                       + |E_theta[features on Obs(S)] - phi_hat|^2 )               (Eq. 8)
+    f_n(theta) = sqrt( z_5(theta)^2 + |z_8(theta)|^2 )
+
+    z_5 = sum_{(s, e) observed} [ (Q(s, e) - V(s)) - E_{e' ~ pi(s)}(Q(s, e') - V(s)) ] / sd   (Eq. 5)
+    z_8 = (E_theta[features on Obs(S)] - phi_hat) / sqrt(phi_hat + 1)                          (Eq. 8)
 
 ``Q_theta, V_theta`` are the optimal values of the reward ``phi @ theta`` (policy
 iteration); the policy is its greedy policy. Weights are compared on the unit sphere (a reward's
 scale does not change its policy). The expected features count, as the observed ones do,
 the moves L could see: a step from an observed state to an observed state, with the
 executed action (the noise model turns the policy's intended action into it).
+
+Two departures from the printed objective, both about noise (docs/design-notes.md):
+
+* L sees *executed* actions, and a third of them are not the intended one. The printed
+  Eq. 5 then pulls the weights toward rewards under which every action is nearly as good
+  as every other (small gaps make the noise cheap). ``z_5`` subtracts the gap the
+  candidate policy itself expects under the known noise, over the actions L can tell apart,
+  and divides by that sum's standard deviation: zero in expectation under the true
+  weights, negative where the policy disagrees with what L saw.
+* The two terms are put on one scale: each feature count's residual is divided by its
+  Poisson scale. Without this the largest count (``moved``) and its sampling noise
+  dominate the objective.
 
 * mIRL* (Sec. 3.1) fits each patroller alone; its expected features come from the exact
   visitation of its policy from its first sighting to the end of the observation window.
@@ -118,17 +132,33 @@ class _Patroller:
         self.phi_hat = (
             phi[self.pairs[:, 0], self.pairs[:, 1]].sum(axis=0) if len(self.pairs) else np.zeros(phi.shape[2])
         )
+        self.feature_scale = np.sqrt(self.phi_hat + 1.0)
         self.mu_hat = obs.visit_counts(n) * obs_mask
         self.obs_mask = obs_mask
+        # (P, A): executed action e at pose s is one L can tell apart (observations leave
+        # out moves that two actions explain, such as FORWARD into a wall and STOP)
+        self.identifiable = (nxt[:, :, None] == nxt[:, None, :]).sum(axis=2) == 1
+        self.noise = M
         self.pi: npt.NDArray[np.int64] | None = None
 
     def solve(self, theta: FloatArray) -> tuple[npt.NDArray[np.int64], FloatArray]:
-        """Greedy policy (P,) and the Eq. 5 term for unit weights ``theta``."""
+        """Greedy policy (P,) and the noise-corrected Eq. 5 term ``z_5`` for unit weights ``theta``."""
         V, Q, pi = policy_iteration(self.mdp.with_reward(self.model.phi @ theta), pi0=self.pi)
         self.pi = pi
-        s, a = self.pairs[:, 0], self.pairs[:, 1]
-        q_minus_v = float((Q[s, a] - V[s]).sum()) if len(s) else 0.0
-        return pi, np.array([q_minus_v])
+        s, e = self.pairs[:, 0], self.pairs[:, 1]
+        if not len(s):
+            return pi, np.zeros(1)
+        gap = Q - V[:, None]  # (P, A), <= 0
+        w = self.noise[pi] * self.identifiable  # (P, A): what L would see the policy execute
+        w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+        expected = (w * gap).sum(axis=1)
+        var = (w * (gap - expected[:, None]) ** 2).sum(axis=1)
+        z = float((gap[s, e] - expected[s]).sum()) / np.sqrt(float(var[s].sum()) + 1e-12)
+        return pi, np.array([z])
+
+    def feature_residual(self, expected: FloatArray) -> FloatArray:
+        """``z_8``: (K,) expected minus observed seen features, each on its Poisson scale."""
+        return np.asarray((expected - self.phi_hat) / self.feature_scale, dtype=np.float64)
 
     def exact_expected(self, pi: npt.NDArray[np.int64]) -> FloatArray:
         """Expected seen features over the window, from the first sighting (Eq. 8)."""
@@ -184,7 +214,7 @@ def mirl_star(
                 if th is None:
                     return 1e12
                 pi, qv = p.solve(th)
-                diff = p.exact_expected(pi) - p.phi_hat
+                diff = p.feature_residual(p.exact_expected(pi))
                 return float(np.sqrt(qv[0] ** 2 + diff @ diff))
 
             res = minimize(
@@ -302,7 +332,7 @@ def mirl_interaction(
         for n, p in enumerate(pats):
             if p.first is None:
                 continue
-            diff = omega @ feats[:, n] - p.phi_hat
+            diff = p.feature_residual(omega @ feats[:, n])
             total += float(np.sqrt(solved[n][1][0] ** 2 + diff @ diff))
         return total, omega, pis
 

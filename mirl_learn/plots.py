@@ -4,9 +4,10 @@
   mean and one standard deviation;
 * Fig. 7a: success rate against learned behaviour accuracy (binned);
 * Fig. 7b / 7c: success rate against observability / observation time for the four
-  methods, with 95% Wilson intervals;
-* ``summary.md``: success rates with intervals per map, method and observability, and the
-  paired t-test of accuracy (mIRL*+Interaction against mIRL* on the same episodes) per map.
+  methods, with 95% Wilson intervals (7c draws one line per episode limit when a sweep
+  varies ``max_steps``);
+* ``summary.md``: success rates with intervals per map, method and observability, and per
+  observation time and episode limit (with timeouts), and the paired t-test of accuracy (mIRL*+Interaction against mIRL* on the same episodes) per map.
 
 Each figure is written as PNG and SVG into the results directory, atomically.
 """
@@ -71,24 +72,34 @@ def _save(fig: Any, directory: Path, name: str) -> list[Path]:
     return out
 
 
+def _limits(rows: list[dict[str, str]]) -> list[str]:
+    """The distinct episode limits in ``rows`` (tables from before the column: one, "")."""
+    return sorted({r.get("max_steps", "") for r in rows}, key=lambda v: (len(v), v))
+
+
 def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) -> None:
+    limits = _limits(rows) if factor == "observe_steps" else [None]
+    styles = ["-", "--", ":", "-."]
     for method in METHODS:
-        groups: dict[float, list[int]] = defaultdict(list)
-        for r in rows:
-            if r["method"] == method and _f(r[factor]) is not None:
-                groups[float(r[factor])].append(int(r["success"]))
-        if not groups:
-            continue
-        xs = sorted(groups)
-        ps = [float(np.mean(groups[x])) for x in xs]
-        ci = [wilson(sum(groups[x]), len(groups[x])) for x in xs]
-        lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
-        hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
-        ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=LABELS[method])
+        for i, limit in enumerate(limits):
+            groups: dict[float, list[int]] = defaultdict(list)
+            for r in rows:
+                if r["method"] == method and _f(r[factor]) is not None and limit in (None, r.get("max_steps", "")):
+                    groups[float(r[factor])].append(int(r["success"]))
+            if not groups:
+                continue
+            xs = sorted(groups)
+            ps = [float(np.mean(groups[x])) for x in xs]
+            ci = [wilson(sum(groups[x]), len(groups[x])) for x in xs]
+            lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
+            hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
+            label = LABELS[method] if len(limits) == 1 else f"{LABELS[method]}, limit {limit}"
+            color = f"C{METHODS.index(method)}"
+            ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=label, color=color, linestyle=styles[i % 4])
     ax.set_xlabel(xlabel)
     ax.set_ylabel("success rate")
     ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7 if len(limits) > 1 else 8)
 
 
 def draw_figures(directory: str | Path) -> dict[str, Any]:
@@ -195,6 +206,31 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
             acc = f"{np.mean(accs):.3f}" if accs else "-"
             lines.append(
                 f"| {LABELS.get(method, method)} | {obs or 'line of sight'} | {len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {det:.3f} | {acc} |"
+            )
+        lines += [
+            "",
+            "By observation time (the episode limit counts the observation steps too):",
+            "",
+            "| method | observation steps | episode limit | trials | success | 95% interval | timed out | mean accuracy |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        tkeys = sorted(
+            {(r["method"], r["observe_steps"], r.get("max_steps", "")) for r in sub},
+            key=lambda k: (METHODS.index(k[0]) if k[0] in METHODS else 9, int(k[1]), len(k[2]), k[2]),
+        )
+        for method, steps, limit in tkeys:
+            g = [
+                r
+                for r in sub
+                if r["method"] == method and r["observe_steps"] == steps and r.get("max_steps", "") == limit
+            ]
+            s = sum(int(r["success"]) for r in g)
+            lo, hi = wilson(s, len(g))
+            timed = sum(int(r["timed_out"]) for r in g) / len(g)
+            accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
+            acc = f"{np.mean(accs):.3f}" if accs else "-"
+            lines.append(
+                f"| {LABELS.get(method, method)} | {steps} | {limit or '-'} | {len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {timed:.3f} | {acc} |"
             )
         test = paired_accuracy_test(sub, config)
         lines.append("")

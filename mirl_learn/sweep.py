@@ -10,10 +10,11 @@ A sweep spec (YAML) names the factors and how many runs each point gets::
       method: [known-policy, random, mirl, mirl-interaction]
       observability: [0.14, 0.3, 0.43, 0.73, 1.0]
       observe_steps: [100, 200, 300]
+      max_steps: [400, 800]    # optional: the episode limit (default: each config's own)
 
 Every trial has a key (its factors and run number) and a seed derived from the root seed
-and the key *without the method* (numpy SeedSequence), so all methods meet the same
-episodes (paired comparisons) and any subset reruns identically anywhere. Results stream
+and the key *without the method* (nor the episode limit), so all methods and limits meet
+the same episodes (paired comparisons) and any subset reruns identically anywhere. Results stream
 into ``DIR/results.csv``, one row a trial, each row one write of a whole line from a
 single writer, so a crash leaves no torn row (a torn tail, if the machine itself died, is
 cut off on resume). Rerunning the same command runs only the trials not in the table;
@@ -39,6 +40,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from mirl_env._io import atomic_open
+
 __all__ = ["COLUMNS", "SweepSpec", "Trial", "load_spec", "read_results", "run_sweep", "trials"]
 
 COLUMNS = [
@@ -47,6 +50,7 @@ COLUMNS = [
     "method",
     "observability",
     "observe_steps",
+    "max_steps",
     "run",
     "seed",
     "outcome",
@@ -79,6 +83,8 @@ class Factors(BaseModel):
     method: list[str] = Field(min_length=1)
     observability: list[float | None] = Field(min_length=1)
     observe_steps: list[int] = Field(min_length=1)
+    #: Episode limits (observation included); null keeps each config's ``max_steps``.
+    max_steps: list[int | None] = Field(default=[None], min_length=1)
 
     @field_validator("observability")
     @classmethod
@@ -93,6 +99,13 @@ class Factors(BaseModel):
     def _steps(cls, v: list[int]) -> list[int]:
         if any(x < 0 for x in v):
             raise ValueError(f"observe_steps must be >= 0, got {v}")
+        return v
+
+    @field_validator("max_steps")
+    @classmethod
+    def _limits(cls, v: list[int | None]) -> list[int | None]:
+        if any(x is not None and x < 1 for x in v):
+            raise ValueError(f"max_steps must be >= 1 or null, got {v}")
         return v
 
 
@@ -151,6 +164,7 @@ class Trial:
     run: int
     seed: int
     method_options: tuple[tuple[str, Any], ...] = ()
+    max_steps: int | None = None
 
 
 def _episode_seed(root: int, key: str) -> int:
@@ -161,16 +175,18 @@ def _episode_seed(root: int, key: str) -> int:
 
 def trials(spec: SweepSpec) -> list[Trial]:
     """Every trial of the spec, in a fixed order. Seeds depend on the point and run, not
-    the method: all methods face the same episodes."""
+    the method nor the episode limit: all methods and limits face the same episodes."""
     f = spec.factors
     out = []
-    for config, method, obs, steps, run in itertools.product(
-        f.config, f.method, f.observability, f.observe_steps, range(spec.runs_per_point)
+    for config, method, obs, steps, limit, run in itertools.product(
+        f.config, f.method, f.observability, f.observe_steps, f.max_steps, range(spec.runs_per_point)
     ):
         episode = f"{config}|{obs}|{steps}|{run}"
-        tid = hashlib.sha1(f"{episode}|{method}".encode()).hexdigest()[:16]
+        key = f"{episode}|{method}" if limit is None else f"{episode}|{method}|max_steps={limit}"
+        tid = hashlib.sha1(key.encode()).hexdigest()[:16]
         options = tuple(sorted(spec.method_options.get(method, {}).items()))
-        out.append(Trial(tid, config, method, obs, steps, run, _episode_seed(spec.root_seed, episode), options))
+        seed = _episode_seed(spec.root_seed, episode)
+        out.append(Trial(tid, config, method, obs, steps, run, seed, options, limit))
     return out
 
 
@@ -182,6 +198,7 @@ def run_one(trial: Trial) -> dict[str, Any]:
         "method": trial.method,
         "observability": "" if trial.observability is None else trial.observability,
         "observe_steps": trial.observe_steps,
+        "max_steps": "" if trial.max_steps is None else trial.max_steps,
         "run": trial.run,
         "seed": trial.seed,
     }
@@ -194,11 +211,13 @@ def run_one(trial: Trial) -> dict[str, Any]:
             observability=trial.observability,
             observe_steps=trial.observe_steps,
             seed=trial.seed,
+            max_steps=trial.max_steps,
             method_options=dict(trial.method_options),
         )
         lba = r.lba or {}
         pred = r.prediction or []
         row |= {
+            "max_steps": r.max_steps,
             "outcome": r.outcome,
             "success": int(r.success),
             "detected": int(r.detected),
@@ -232,8 +251,15 @@ def _completed_ids(path: Path) -> set[str]:
         with open(path, "r+b") as fh:
             fh.truncate(cut)
         data = data[:cut]
-    rows = list(csv.DictReader(io.StringIO(data.decode("utf-8"))))
-    return {r["trial_id"] for r in rows if r.get("trial_id")}
+    reader = csv.DictReader(io.StringIO(data.decode("utf-8")))
+    if reader.fieldnames is not None and list(reader.fieldnames) != COLUMNS:
+        raise ValueError(
+            f"{path} has other columns than this version of mirl writes "
+            f"(missing {[c for c in COLUMNS if c not in reader.fieldnames]}, "
+            f"unknown {[c for c in reader.fieldnames if c not in COLUMNS]}); "
+            "rows would not line up: sweep into a new --out directory"
+        )
+    return {r["trial_id"] for r in reader if r.get("trial_id")}
 
 
 def read_results(directory: str | Path) -> list[dict[str, str]]:
@@ -323,9 +349,10 @@ def run_sweep(
         raise ValueError(f"workers must be at least 1, got {workers}")
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
-    (directory / "spec.yaml").write_text(yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False))
     path = directory / "results.csv"
     done = _completed_ids(path)
+    with atomic_open(directory / "spec.yaml") as fh:
+        fh.write(yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False).encode())
     everything = trials(spec)
     todo = [t for t in everything if t.trial_id not in done]
     writer = _Writer(path)

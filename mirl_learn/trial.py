@@ -50,6 +50,7 @@ class TrialResult:
     seed: int
     observability: float | None
     observe_steps: int
+    max_steps: int
     outcome: str
     steps: int
     go_time: int | None
@@ -83,6 +84,7 @@ class TrialResult:
             "seed": self.seed,
             "observability": self.observability,
             "observe_steps": self.observe_steps,
+            "max_steps": self.max_steps,
             "success": self.success,
             "detected": self.detected,
             "timed_out": self.timed_out,
@@ -301,6 +303,7 @@ def run_trial(
     observability: float | None = None,
     observe_steps: int = 200,
     seed: int = 0,
+    max_steps: int | None = None,
     log_path: str | Path | None = None,
     gif_path: str | Path | None = None,
     fps: float = 6.0,
@@ -313,11 +316,14 @@ def run_trial(
     The episode (patrollers and L's noise) is seeded by ``seed``; L's own choices by a
     generator spawned from it. ``log_path`` / ``gif_path`` write the episode log and an
     animation (visible cells, predicted watch, L's plan, the outcome); ``ascii`` keeps a
-    text frame per step in ``TrialResult.ascii_frames``.
+    text frame per step in ``TrialResult.ascii_frames``. ``max_steps`` overrides the
+    config's episode limit, which counts the observation steps too.
     """
     cfg = EnvConfig.load(config) if isinstance(config, str) else config
     if observability is not None:
         cfg = cfg.with_overrides(observability=observability)
+    if max_steps is not None:
+        cfg = cfg.with_overrides(max_steps=max_steps)
     model = world_model(cfg)
     meth = get_method(method, **(method_options or {})) if isinstance(method, str) else method
     episode_ss, agent_ss = np.random.SeedSequence(seed).spawn(2)
@@ -358,6 +364,7 @@ def run_trial(
         seed=seed,
         observability=cfg.sensing.observability,
         observe_steps=observe_steps,
+        max_steps=cfg.max_steps,
         outcome=summary.outcome,
         steps=summary.steps,
         go_time=agent.go_time,

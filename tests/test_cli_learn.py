@@ -64,6 +64,21 @@ def test_penetrate_summary_mentions_the_outcome(tmp_path: Path, capsys: pytest.C
     assert not (out / "episode.gif").exists()
 
 
+def test_penetrate_max_steps_caps_the_episode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    argv = [*PENETRATE, "--observe-steps", "30", "--max-steps", "31", "--json", "--out", str(out), "--no-gif"]
+    code, stdout, err = run(capsys, *argv)
+    assert code == 0, err
+    d = one_json(stdout)
+    assert d["max_steps"] == 31
+    assert d["steps"] <= 31
+    assert read_episode_log(out / "episode.jsonl").n_steps == d["steps"]
+    with pytest.raises(SystemExit) as exc:  # argparse: a usage message, no traceback
+        main([*PENETRATE, "--max-steps", "0", "--out", str(out)])
+    assert exc.value.code == 2
+    assert "--max-steps" in capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp("record")

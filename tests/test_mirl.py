@@ -48,13 +48,13 @@ def _well_formed(model: WorldModel, result: MultiIRLResult) -> None:
 
 @pytest.mark.expensive
 def test_full_observation_recovers_policies_and_equilibrium() -> None:
-    """Full observability, 600 steps, five seeded windows: on average over the ten fits the
-    policies agree with the truth on at least 90% of the 124 states, none below 80%, and
-    every fit names the true equilibrium. (Single fits can miss the turning direction at
-    the arms' walls, states where the truth is nearly indifferent: see the issue notes.)"""
+    """Full observability and long observation (1,000 steps), five seeded windows: every one
+    of the ten fitted policies agrees with the truth on at least 90% of the 124 states, and
+    every fit names the true equilibrium. (Measured over 20 fits: 0.927 to 1.0. With 600
+    steps one fit in 20 reached only 0.887, on states the patroller rarely visits.)"""
     agreements = []
     for seed in range(5):
-        model, obs = watch(1.0, 600, seed=seed)
+        model, obs = watch(1.0, 1000, seed=seed)
         assert obs.interactions
         result = mirl_interaction(model, obs)
         _well_formed(model, result)
@@ -64,8 +64,7 @@ def test_full_observation_recovers_policies_and_equilibrium() -> None:
         assert result.equilibrium == ("stop", "sidestep")
         assert result.equilibrium_weights.sum() == pytest.approx(1.0)
         assert not result.notes
-    assert np.mean(agreements) >= 0.9, agreements
-    assert min(agreements) >= 0.8, agreements
+    assert min(agreements) >= 0.9, agreements
     # mIRL* learns policies too, and models no equilibrium
     star = mirl_star(model, obs)
     _well_formed(model, star)

@@ -88,3 +88,32 @@ def test_an_empty_table_is_an_error(tmp_path):
         fh.write(",".join(COLUMNS) + "\n")
     with pytest.raises(ValueError, match="no successful trials"):
         draw_figures(tmp_path)
+
+
+def test_the_summary_splits_observation_time_by_episode_limit(tmp_path):
+    rows = _fixture(tmp_path)
+    for r in rows:  # the same episodes under a short and a long limit
+        r["max_steps"] = 400
+        r["timed_out"] = int(r["run"] < 2)
+    long = [r | {"trial_id": r["trial_id"] + "-long", "max_steps": 800, "timed_out": 0} for r in rows]
+    with open(tmp_path / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, COLUMNS)
+        w.writeheader()
+        w.writerows(rows + long)
+    summary = draw_figures(tmp_path)["summary"]
+    timed = 4 / 12  # runs 0 and 1 at each of the two observabilities
+    assert "| KnownPolicy | 100 | 400 | 12 |" in summary
+    assert "| KnownPolicy | 100 | 800 | 12 |" in summary
+    line = next(x for x in summary.splitlines() if x.startswith("| KnownPolicy | 100 | 400 |"))
+    assert f"| {timed:.3f} |" in line
+
+
+def test_a_table_from_before_the_limit_column_still_plots(tmp_path):
+    rows = _fixture(tmp_path)
+    old = [c for c in COLUMNS if c != "max_steps"]
+    with open(tmp_path / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, old, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    summary = draw_figures(tmp_path)["summary"]
+    assert "| mIRL*+Interaction | 100 | - | 12 |" in summary

@@ -55,6 +55,57 @@ def test_trials_and_seeds(tmp_path):
     assert [t.seed for t in trials(other)] != [t.seed for t in ts]
 
 
+def test_trial_ids_and_seeds_are_stable_across_versions(tmp_path):
+    """Resuming relies on ids that do not change between releases (these are the ids and
+    seeds the first release wrote for this spec)."""
+    ts = trials(load_spec(_spec(tmp_path)))
+    assert [(t.trial_id, t.seed) for t in ts] == [
+        ("65004b92fb7421e6", 1722891493),
+        ("b8bc2be064ad15a0", 2275863332),
+        ("f1424c22e00e987c", 1722891493),
+        ("8f5dc8d615047902", 2275863332),
+    ]
+
+
+def test_an_episode_limit_factor_pairs_the_same_episodes(tmp_path):
+    plain = trials(load_spec(_spec(tmp_path)))
+    assert trials(load_spec(_spec(tmp_path, SMALL + "  max_steps: [null]\n"))) == plain
+    ts = trials(load_spec(_spec(tmp_path, SMALL + "  max_steps: [60, 90]\n")))
+    assert len(ts) == 2 * len(plain)
+    assert len({t.trial_id for t in ts}) == len(ts)
+    assert {t.max_steps for t in ts} == {60, 90}
+    # the same episode under either limit
+    seeds = {}
+    for t in ts:
+        seeds.setdefault((t.method, t.run), set()).add(t.seed)
+    assert all(len(v) == 1 for v in seeds.values())
+    assert {s for v in seeds.values() for s in v} == {t.seed for t in plain}
+
+
+def test_the_episode_limit_reaches_the_trial(tmp_path):
+    spec = load_spec(
+        _spec(tmp_path, SMALL.replace("method: [known-policy, random]", "method: [random]") + "  max_steps: [25]\n")
+    )
+    run_sweep(spec, tmp_path / "out", progress=False)
+    rows = read_results(tmp_path / "out")
+    assert len(rows) == 2
+    assert all(r["error"] == "" and r["max_steps"] == "25" for r in rows)
+    assert all(int(r["steps"]) <= 25 for r in rows)
+    # without the factor the row records the config's own limit
+    run_sweep(load_spec(_spec(tmp_path)), tmp_path / "plain", progress=False)
+    assert {r["max_steps"] for r in read_results(tmp_path / "plain")} == {"400"}
+
+
+def test_a_table_with_other_columns_is_not_appended_to(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    old = [c for c in COLUMNS if c != "max_steps"]
+    (out / "results.csv").write_text(",".join(old) + "\n")
+    with pytest.raises(ValueError, match=r"other columns.*missing \['max_steps'\].*new --out"):
+        run_sweep(load_spec(_spec(tmp_path)), out, progress=False)
+    assert (out / "results.csv").read_text() == ",".join(old) + "\n"
+
+
 @pytest.mark.parametrize(
     ("change", "field"),
     [
@@ -62,6 +113,7 @@ def test_trials_and_seeds(tmp_path):
         (("method: [known-policy, random]", "method: [known-policy, telepathy]"), "factors"),
         (("observability: [0.3]", "observability: [1.5]"), "factors.observability"),
         (("observe_steps: [20]", "observe_steps: [-3]"), "factors.observe_steps"),
+        (("observe_steps: [20]", "observe_steps: [20]\n  max_steps: [0]"), "factors.max_steps"),
         (("name: small", "name: small\nflavour: mint"), "flavour"),
         (("  config: [hallway]\n", ""), "factors.config"),
     ],
