@@ -80,26 +80,40 @@ def _limits(rows: list[dict[str, str]]) -> list[str]:
 def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) -> None:
     limits = _limits(rows) if factor == "observe_steps" else [None]
     styles = ["-", "--", ":", "-."]
-    for method in METHODS:
-        for i, limit in enumerate(limits):
-            groups: dict[float, list[int]] = defaultdict(list)
-            for r in rows:
-                if r["method"] == method and _f(r[factor]) is not None and limit in (None, r.get("max_steps", "")):
-                    groups[float(r[factor])].append(int(r["success"]))
-            if not groups:
-                continue
-            xs = sorted(groups)
-            ps = [float(np.mean(groups[x])) for x in xs]
-            ci = [wilson(sum(groups[x]), len(groups[x])) for x in xs]
-            lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
-            hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
-            label = LABELS[method] if len(limits) == 1 else f"{LABELS[method]}, limit {limit}"
-            color = f"C{METHODS.index(method)}"
-            ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=label, color=color, linestyle=styles[i % 4])
+    xs_all = [v for r in rows if (v := _f(r[factor])) is not None]
+    span = (max(xs_all) - min(xs_all)) if xs_all else 0.0
+    series = [(m, lim) for m in METHODS for lim in limits]
+    for k, (method, limit) in enumerate(series):
+        groups: dict[float, list[int]] = defaultdict(list)
+        for r in rows:
+            if r["method"] == method and _f(r[factor]) is not None and limit in (None, r.get("max_steps", "")):
+                groups[float(r[factor])].append(int(r["success"]))
+        if not groups:
+            continue
+        xs = sorted(groups)
+        ps = [float(np.mean(groups[x])) for x in xs]
+        ci = [wilson(sum(groups[x]), len(groups[x])) for x in xs]
+        lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
+        hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
+        shift = 0.012 * span * (k - (len(series) - 1) / 2)  # side by side, so the intervals stay readable
+        i = limits.index(limit)
+        ax.errorbar(
+            [x + shift for x in xs],
+            ps,
+            yerr=[lo, hi],
+            marker="o",
+            capsize=3,
+            label=LABELS[method] if len(limits) == 1 else f"{LABELS[method]}, limit {limit}",
+            color=f"C{METHODS.index(method)}",
+            linestyle=styles[i % len(styles)],
+        )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("success rate")
     ax.set_ylim(0, 1)
-    ax.legend(fontsize=7 if len(limits) > 1 else 8)
+    if len(limits) > 1:
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    else:
+        ax.legend(fontsize=8)
 
 
 def draw_figures(directory: str | Path) -> dict[str, Any]:
