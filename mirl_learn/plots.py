@@ -78,7 +78,7 @@ def _limits(rows: list[dict[str, str]]) -> list[str]:
 
 
 def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) -> None:
-    limits = _limits(rows) if factor == "observe_steps" else [None]
+    limits: list[str | None] = list(_limits(rows)) if factor == "observe_steps" else [None]
     styles = ["-", "--", ":", "-."]
     xs_all = [v for r in rows if (v := _f(r[factor])) is not None]
     span = (max(xs_all) - min(xs_all)) if xs_all else 0.0
@@ -96,7 +96,6 @@ def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) ->
         lo = [p - c[0] for p, c in zip(ps, ci, strict=True)]
         hi = [c[1] - p for p, c in zip(ps, ci, strict=True)]
         shift = 0.012 * span * (k - (len(series) - 1) / 2)  # side by side, so the intervals stay readable
-        i = limits.index(limit)
         ax.errorbar(
             [x + shift for x in xs],
             ps,
@@ -105,7 +104,7 @@ def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) ->
             capsize=3,
             label=LABELS[method] if len(limits) == 1 else f"{LABELS[method]}, limit {limit}",
             color=f"C{METHODS.index(method)}",
-            linestyle=styles[i % len(styles)],
+            linestyle=styles[limits.index(limit) % len(styles)],
         )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("success rate")

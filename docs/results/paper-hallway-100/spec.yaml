@@ -1,6 +1,6 @@
 name: paper-hallway
 root_seed: 2014
-runs_per_point: 20
+runs_per_point: 100
 factors:
   config:
   - hallway
@@ -19,4 +19,6 @@ factors:
   - 50
   - 100
   - 200
+  max_steps:
+  - null
 method_options: {}

@@ -1,6 +1,6 @@
 name: paper-office
 root_seed: 2014
-runs_per_point: 8
+runs_per_point: 45
 factors:
   config:
   - office
@@ -19,4 +19,6 @@ factors:
   - 50
   - 100
   - 200
+  max_steps:
+  - null
 method_options: {}
