@@ -136,3 +136,30 @@ def test_one_patroller_never_seen() -> None:
         assert "never seen" in result.notes[0]
         # the patroller L did see is still learned
         assert policy_agreement(result.policies[1], model.true_policy[1]) >= 0.8
+
+
+def test_noise_corrected_eq5_is_centred_at_the_truth_and_negative_elsewhere() -> None:
+    """z_5 (mirl_learn.mirl): with executed actions, the printed Eq. 5 is far below zero even
+    for the true weights; the corrected term is about a standard normal there, and clearly
+    negative for weights whose policy disagrees with what L saw."""
+    from mirl_learn.mirl import _Patroller
+    from mirl_learn.solvers import policy_iteration
+
+    names = None
+    at_truth, printed, wrong = [], [], []
+    for seed in range(8):
+        model, obs = watch(1.0, 600, seed=seed)
+        names = model.feature_names
+        truth = np.array([model.config.patrollers.agents["patroller_0"].weights[k] for k in names])
+        truth /= np.linalg.norm(truth)
+        spin = np.array([0.0, 0.0, 1.0])  # rewards turning around anywhere outside the ends
+        p = _Patroller(model, obs, 0, without_interactions=True)
+        at_truth.append(p.solve(truth)[1][0])
+        V, Q, _ = policy_iteration(p.mdp.with_reward(model.phi @ truth))
+        printed.append(float((Q[p.pairs[:, 0], p.pairs[:, 1]] - V[p.pairs[:, 0]]).sum()))
+        wrong.append(p.solve(spin)[1][0])
+    assert list(names or ()) == ["moved", "turn_around@ends", "turn_around@other"]
+    assert max(printed) < -50, printed  # the uncorrected sum is biased
+    assert abs(np.mean(at_truth)) < 1.5, at_truth  # about a standard normal at the truth
+    assert max(abs(z) for z in at_truth) < 4, at_truth
+    assert max(wrong) < -10, wrong
