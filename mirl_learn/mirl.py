@@ -56,7 +56,7 @@ from mirl_env.world import WorldModel
 from mirl_learn.games import corridor_game, pure_nash_equilibria
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
-from mirl_learn.observations import Observations
+from mirl_learn.observations import Observations, identifiable_actions
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
@@ -135,9 +135,7 @@ class _Patroller:
         self.feature_scale = np.sqrt(self.phi_hat + 1.0)
         self.mu_hat = obs.visit_counts(n) * obs_mask
         self.obs_mask = obs_mask
-        # (P, A): executed action e at pose s is one L can tell apart (observations leave
-        # out moves that two actions explain, such as FORWARD into a wall and STOP)
-        self.identifiable = (nxt[:, :, None] == nxt[:, None, :]).sum(axis=2) == 1
+        self.identifiable = identifiable_actions(nxt)  # (P, A): the moves the observed pairs keep
         self.noise = M
         self.pi: npt.NDArray[np.int64] | None = None
 

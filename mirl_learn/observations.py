@@ -24,7 +24,7 @@ from mirl_env.interaction import MACROS, STRATEGIES, macro_length
 from mirl_env.logs import EpisodeLog, LogError
 from mirl_env.world import WorldModel
 
-__all__ = ["Observations", "ObservedInteraction", "from_log", "from_sightings"]
+__all__ = ["Observations", "ObservedInteraction", "from_log", "from_sightings", "identifiable_actions"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,14 @@ class Observations:
 _FIRST_ACTION = {int(MACROS[s][0]): s for s in STRATEGIES}  # each strategy's macro starts differently
 
 
+def identifiable_actions(next_pose: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+    """``ok[p, a]``, (P, A): executing action a at pose p leads where no other action does,
+    so L can tell which action it was (FORWARD into a wall and STOP cannot be told apart).
+    The observed pairs keep exactly these moves."""
+    nxt = np.asarray(next_pose)
+    return np.asarray((nxt[:, :, None] == nxt[:, None, :]).sum(axis=2) == 1)
+
+
 def from_sightings(model: WorldModel, sightings: npt.ArrayLike, visible: npt.ArrayLike) -> Observations:
     """Learning data from ``sightings[n, t]`` (N, T+1) patroller poses (-1 unseen) and the
     (H, W) visible-cell mask L watched through."""
@@ -102,15 +110,16 @@ def from_sightings(model: WorldModel, sightings: npt.ArrayLike, visible: npt.Arr
         raise ValueError(f"visible has shape {vis.shape}; expected {model.grid_map.chars.shape}")
     obs_states = np.repeat(vis[pat.cells[:, 0], pat.cells[:, 1]], 4)
     nxt = pat.next_pose
+    telling = identifiable_actions(nxt)
     N, T1 = seen.shape
     # which action explains each consecutive pair of sightings
     explain: list[npt.NDArray[np.int64]] = []
     for n in range(N):
-        a, b = seen[n, :-1], seen[n, 1:]
-        both = (a >= 0) & (b >= 0)
-        match = nxt[np.maximum(a, 0)] == b[:, None]  # (T, A)
-        unique = both & (match.sum(axis=1) == 1)
-        explain.append(np.where(unique, match.argmax(axis=1), -1))
+        a, b = np.maximum(seen[n, :-1], 0), seen[n, 1:]
+        match = nxt[a] == b[:, None]  # (T, A)
+        first = match.argmax(axis=1)
+        unique = (seen[n, :-1] >= 0) & (b >= 0) & match.any(axis=1) & telling[a, first]
+        explain.append(np.where(unique, first, -1))
     interactions: list[ObservedInteraction] = []
     inside = np.zeros((N, max(T1 - 1, 0)), dtype=bool)
     partners = model.partners.tocsr()

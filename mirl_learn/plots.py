@@ -72,9 +72,14 @@ def _save(fig: Any, directory: Path, name: str) -> list[Path]:
     return out
 
 
+def _limit_order(limit: str) -> tuple[int, str]:
+    """Sort key of a ``max_steps`` cell: numerically, the empty cell first."""
+    return len(limit), limit
+
+
 def _limits(rows: list[dict[str, str]]) -> list[str]:
     """The distinct episode limits in ``rows`` (tables from before the column: one, "")."""
-    return sorted({r.get("max_steps", "") for r in rows}, key=lambda v: (len(v), v))
+    return sorted({r.get("max_steps", "") for r in rows}, key=_limit_order)
 
 
 def _rate_plot(ax: Any, rows: list[dict[str, str]], factor: str, xlabel: str) -> None:
@@ -196,6 +201,17 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
     return {"files": [str(p) for p in written], "summary": summary}
 
 
+def _cells(g: list[dict[str, str]], rate: str) -> str:
+    """The table cells of one group: trials, success with its interval, the ``rate``
+    column's share, mean accuracy."""
+    s = sum(int(r["success"]) for r in g)
+    lo, hi = wilson(s, len(g))
+    share = sum(int(r[rate]) for r in g) / len(g)
+    accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
+    acc = f"{np.mean(accs):.3f}" if accs else "-"
+    return f"{len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {share:.3f} | {acc} |"
+
+
 def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
     lines = ["# Sweep summary", ""]
     for config in configs:
@@ -212,14 +228,7 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
         )
         for method, obs in keys:
             g = [r for r in sub if r["method"] == method and r["observability"] == obs]
-            s = sum(int(r["success"]) for r in g)
-            lo, hi = wilson(s, len(g))
-            det = sum(int(r["detected"]) for r in g) / len(g)
-            accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
-            acc = f"{np.mean(accs):.3f}" if accs else "-"
-            lines.append(
-                f"| {LABELS.get(method, method)} | {obs or 'line of sight'} | {len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {det:.3f} | {acc} |"
-            )
+            lines.append(f"| {LABELS.get(method, method)} | {obs or 'line of sight'} | {_cells(g, 'detected')}")
         lines += [
             "",
             "By observation time (the episode limit counts the observation steps too):",
@@ -229,7 +238,7 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
         ]
         tkeys = sorted(
             {(r["method"], r["observe_steps"], r.get("max_steps", "")) for r in sub},
-            key=lambda k: (METHODS.index(k[0]) if k[0] in METHODS else 9, int(k[1]), len(k[2]), k[2]),
+            key=lambda k: (METHODS.index(k[0]) if k[0] in METHODS else 9, int(k[1]), _limit_order(k[2])),
         )
         for method, steps, limit in tkeys:
             g = [
@@ -237,14 +246,7 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
                 for r in sub
                 if r["method"] == method and r["observe_steps"] == steps and r.get("max_steps", "") == limit
             ]
-            s = sum(int(r["success"]) for r in g)
-            lo, hi = wilson(s, len(g))
-            timed = sum(int(r["timed_out"]) for r in g) / len(g)
-            accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
-            acc = f"{np.mean(accs):.3f}" if accs else "-"
-            lines.append(
-                f"| {LABELS.get(method, method)} | {steps} | {limit or '-'} | {len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {timed:.3f} | {acc} |"
-            )
+            lines.append(f"| {LABELS.get(method, method)} | {steps} | {limit or '-'} | {_cells(g, 'timed_out')}")
         test = paired_accuracy_test(sub, config)
         lines.append("")
         if test:
