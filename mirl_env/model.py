@@ -93,6 +93,30 @@ class Motion:
         """``pose_rc[pose] = (row, col, heading)``, shape (P, 3)."""
         return np.column_stack([self.cells[self.pose_cell], self.pose_heading])
 
+    @cached_property
+    def action_masks(self) -> npt.NDArray[np.int8]:
+        """``mask[pose, a]``, (P, A) int8: 1 for every action but a FORWARD that goes nowhere
+        (into a wall or a cell this robot may not enter)."""
+        mask = np.ones((self.n_poses, self.n_actions), dtype=np.int8)
+        mask[self.next_pose[:, Action.FORWARD] == np.arange(self.n_poses), Action.FORWARD] = 0
+        mask.setflags(write=False)
+        return mask
+
+    def action_mask(self, pose: int) -> npt.NDArray[np.int8]:
+        """The (A,) int8 action mask of one pose (a fresh array)."""
+        return self.action_masks[pose].copy()
+
+    @staticmethod
+    def pose_of(cell: int, heading: int) -> int:
+        """The pose id of (cell, heading): ``cell * 4 + heading`` (the one pose codec)."""
+        return cell * N_HEADINGS + heading
+
+    @staticmethod
+    def cell_of(pose: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """The cell id of each pose (vectorised): ``pose // 4``; -1 stays -1."""
+        p = np.asarray(pose)
+        return np.where(p >= 0, p // N_HEADINGS, -1)
+
     def pose(self, row: int, col: int, heading: int) -> int:
         """The pose id of (row, col, heading). Raises ValueError off the robot's cells."""
         h, w = self.cell_index.shape

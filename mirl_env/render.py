@@ -21,8 +21,8 @@ import numpy.typing as npt
 from gymnasium.error import DependencyNotInstalled
 from PIL import Image
 
-from mirl_env._io import atomic_open
 from mirl_env.constants import GOAL, HALLWAY, HEADING_ARROW, ROOM, START, WALL, Heading
+from mirl_env.files import atomic_open
 from mirl_env.maps import GridMap
 
 __all__ = ["PATROLLER_COLORS", "HumanWindow", "render_ansi", "render_rgb", "write_gif"]

@@ -22,12 +22,12 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from mirl_env._mdp import value_iteration
 from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, PATROLLER_CELLS, SUBJECT_CELLS
 from mirl_env.features import feature_table
 from mirl_env.interaction import MACROS, interaction_partners, macro_length
 from mirl_env.maps import GridMap, MapError, load_map
+from mirl_env.mdp import value_iteration
 from mirl_env.model import Motion, action_noise, compile_motion
 from mirl_env.sensing import detection_table, visible_cells
 

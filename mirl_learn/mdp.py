@@ -16,8 +16,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from mirl_env._io import atomic_open
-from mirl_env._mdp import action_major
+from mirl_env.files import atomic_open
+from mirl_env.mdp import action_major
 from mirl_env.world import WorldModel
 
 __all__ = ["TabularMDP", "patroller_mdp"]

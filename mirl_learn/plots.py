@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from mirl_env._io import atomic_open
+from mirl_env.files import atomic_open
 from mirl_learn.metrics import wilson
 from mirl_learn.sweep import read_results
 

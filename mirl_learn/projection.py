@@ -78,7 +78,7 @@ def simulate(
     equilibria: Sequence[tuple[str, str]] | None = None,
     equilibrium_weights: npt.ArrayLike | None = None,
     interactions: bool = True,
-    unseen_cells: npt.ArrayLike | None = None,
+    watched_cells: npt.ArrayLike | None = None,
     condition_until: int | None = None,
     rollout_equilibria: npt.ArrayLike | None = None,
 ) -> Rollouts:
@@ -97,7 +97,7 @@ def simulate(
         interactions: whether facing patrollers interact at all.
         rollout_equilibria: ``eq[b]``, (B,): the candidate each rollout follows, instead
             of drawing them from ``equilibrium_weights`` (e.g. equal blocks per candidate).
-        unseen_cells: ``seen[c]``, (C,) bool over patroller cells: the cells L watches.
+        watched_cells: ``seen[c]``, (C,) bool over patroller cells: the cells L watches.
             With ``condition_until``, rollouts are conditioned on L having seen no patroller
             there after each patroller's start time, up to ``condition_until``.
     """
@@ -163,10 +163,10 @@ def simulate(
     seen = None
     consistent = True
     cond_until = -1 if condition_until is None else int(condition_until)
-    if unseen_cells is not None and condition_until is not None:
-        seen = np.asarray(unseen_cells, dtype=bool)
+    if watched_cells is not None and condition_until is not None:
+        seen = np.asarray(watched_cells, dtype=bool)
         if seen.shape != (model.patroller.n_cells,):
-            raise ValueError(f"unseen_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
+            raise ValueError(f"watched_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
     pi_flat = pi.ravel()
     offsets = np.arange(N)[None, :] * P
     uniforms = rng.random((steps, B, N))

@@ -14,7 +14,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from mirl_env._mdp import value_iteration as _sparse_value_iteration
+from mirl_env.mdp import value_iteration as _sparse_value_iteration
 from mirl_learn.mdp import TabularMDP
 
 __all__ = [

@@ -40,7 +40,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from mirl_env._io import atomic_open
+from mirl_env.files import atomic_open
 
 __all__ = ["COLUMNS", "SweepSpec", "Trial", "load_spec", "read_results", "run_sweep", "trials"]
 

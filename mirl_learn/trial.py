@@ -27,7 +27,7 @@ import numpy.typing as npt
 
 from mirl_env.config import EnvConfig
 from mirl_env.constants import Action
-from mirl_env.envs._common import action_mask, subject_observation
+from mirl_env.envs import subject_observation
 from mirl_env.render import write_gif
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, world_model
@@ -203,7 +203,7 @@ class SubjectAgent:
         self._record(world)
         t = world.t
         if self.method.acts:  # e.g. a trained RL agent: the gym env's observation in, an action out
-            action = self.method.act(subject_observation(world), action_mask(world._next_s, world.subject))
+            action = self.method.act(subject_observation(world), self.model.subject.action_mask(world.subject))
             if self.go_time is None and action != Action.STOP:
                 self.go_time = t
             return action
@@ -260,7 +260,7 @@ class SubjectAgent:
             equilibria=learned.equilibria or None,
             equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
             interactions=learned.interactions,
-            unseen_cells=model.visible_patroller_cells(world.observability),
+            watched_cells=model.visible_patroller_cells(world.observability),
             condition_until=t,
         )
         occ = occupancy(rollouts, model.patroller.n_poses)[t - begin :]  # (horizon+1, N, P) from now

@@ -155,7 +155,7 @@ def test_conditioning_keeps_patrollers_off_watched_cells(seed: int) -> None:
     assert now - t0 >= 10  # some patroller was out of view for a while
     kwargs = {"steps": now - t0 + 20, "n_rollouts": 500, "starts": starts, "t0": t0}
     cond = simulate(
-        model, model.true_policy, rng=np.random.default_rng(3), unseen_cells=watched, condition_until=now, **kwargs
+        model, model.true_policy, rng=np.random.default_rng(3), watched_cells=watched, condition_until=now, **kwargs
     )
     assert cond.consistent
     begins = [t0 if s is None else s[1] for s in starts]
@@ -185,7 +185,7 @@ def test_conditioning_reports_when_no_rollout_is_consistent() -> None:
         n_rollouts=50,
         rng=np.random.default_rng(0),
         starts=[(POSE0, 0), (POSE1, 0)],
-        unseen_cells=everything,
+        watched_cells=everything,
         condition_until=5,
     )
     assert roll.consistent is False
@@ -246,7 +246,7 @@ def test_rollout_equilibria_select_the_macros() -> None:
         {"equilibrium_weights": [-1.0]},
         {"rollout_equilibria": [0, 0, 0]},
         {"rollout_equilibria": [1, 1, 1, 1]},
-        {"unseen_cells": np.zeros(5, dtype=bool), "condition_until": 3},
+        {"watched_cells": np.zeros(5, dtype=bool), "condition_until": 3},
     ],
 )
 def test_bad_arguments_raise_value_error(kwargs: dict) -> None:

@@ -83,14 +83,6 @@ def patroller_observation(world: PatrolWorld, i: int) -> npt.NDArray[np.float32]
     return np.array(out, dtype=np.float32)
 
 
-def action_mask(next_pose: list[list[int]], pose: int) -> npt.NDArray[np.int8]:
-    """Flat int8 mask of length 5: every action but a FORWARD into a wall is allowed."""
-    mask = np.ones(N_ACTIONS, dtype=np.int8)
-    if next_pose[pose][Action.FORWARD] == pose:
-        mask[Action.FORWARD] = 0
-    return mask
-
-
 def check_action(action: Any, who: str) -> int:
     """An action as int, or ValueError saying what is allowed."""
     try:

@@ -20,7 +20,6 @@ from mirl_env.envs._common import (
     RENDER_FPS,
     RENDER_MODES,
     Renderer,
-    action_mask,
     check_action,
     patroller_observation,
     patroller_space,
@@ -178,7 +177,6 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     def _infos(self, result: Any) -> dict[str, dict[str, Any]]:
         w = self.world
-        nxt = w._next_p
         profile = tuple(self.config.interaction.equilibrium)
         infos: dict[str, dict[str, Any]] = {}
         active = {}
@@ -189,7 +187,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         for i, a in enumerate(self.patroller_names):
             partner, step = active.get(i, (None, -1))
             infos[a] = {
-                "action_mask": action_mask(nxt, w.patrollers[i]),
+                "action_mask": w.model.patroller.action_mask(w.patrollers[i]),
                 "interacting": partner is not None,
                 "partner": None if partner is None else self.patroller_names[partner],
                 "profile": profile if partner is not None else None,
@@ -198,7 +196,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
                 "executed": None if result is None else result.executed[i],
             }
         infos[SUBJECT] = {
-            "action_mask": action_mask(w._next_s, w.subject),
+            "action_mask": w.model.subject.action_mask(w.subject),
             "seen": tuple(w.seen_now),
             "detected": w.detected,
             "at_goal": w.at_goal,

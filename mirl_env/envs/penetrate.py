@@ -16,7 +16,6 @@ from mirl_env.envs._common import (
     RENDER_FPS,
     RENDER_MODES,
     Renderer,
-    action_mask,
     check_action,
     subject_observation,
     subject_space,
@@ -154,7 +153,7 @@ class PenetrateEnv(gym.Env):
 
     def action_masks(self) -> npt.NDArray[np.int8]:
         """Flat int8 mask over the 5 actions (FORWARD masked when facing a wall)."""
-        return action_mask(self.world._next_s, self.world.subject)
+        return self.model.subject.action_mask(self.world.subject)
 
     def render(self) -> Any:
         if self.render_mode is None:
