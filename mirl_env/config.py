@@ -15,7 +15,8 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from mirl_env.interaction import STRATEGIES, is_pure_equilibrium
+from mirl_env.constants import Action
+from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_equilibrium
 from mirl_env.maps import config_dir
 
 __all__ = [
@@ -133,6 +134,40 @@ class InteractionConfig(_Strict):
     equilibrium: tuple[str, str] = ("stop", "sidestep")
     #: Steps after an interaction during which the same pair does not interact again.
     cooldown: int = Field(3, ge=0)
+    #: Each strategy's macro as 1 to 3 action names (forward, stop, turn_left, turn_right,
+    #: turn_around), e.g. ``{stop: [stop], sidestep: [forward, forward]}``; strategies left
+    #: out keep Table 1's macros (``mirl_env.interaction.MACROS``). First actions must differ.
+    macros: dict[str, tuple[str, ...]] = Field(default_factory=dict)
+
+    @field_validator("macros")
+    @classmethod
+    def _macros(cls, v: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+        names = [a.name.lower() for a in Action]
+        for strategy, actions in v.items():
+            if strategy not in STRATEGIES:
+                raise ValueError(f"unknown strategy {strategy!r}; strategies: {', '.join(STRATEGIES)}")
+            if not 1 <= len(actions) <= MAX_MACRO_LENGTH:
+                raise ValueError(
+                    f"the macro of {strategy!r} must have 1 to {MAX_MACRO_LENGTH} actions, got {len(actions)}"
+                )
+            for a in actions:
+                if a not in names:
+                    raise ValueError(f"unknown action {a!r} in the macro of {strategy!r}; actions: {', '.join(names)}")
+        firsts: dict[str, str] = {}
+        for strategy in STRATEGIES:
+            first = v[strategy][0] if strategy in v else MACROS[strategy][0].name.lower()
+            if first in firsts:
+                raise ValueError(
+                    f"the macros of {firsts[first]!r} and {strategy!r} both start with {first!r}: L could not tell them apart"
+                )
+            firsts[first] = strategy
+        return v
+
+    def macro_actions(self) -> dict[str, tuple[Action, ...]]:
+        """Every strategy's macro as actions: Table 1's, with this config's replacements."""
+        return {
+            s: tuple(Action[a.upper()] for a in self.macros[s]) if s in self.macros else MACROS[s] for s in STRATEGIES
+        }
 
     @field_validator("equilibrium")
     @classmethod

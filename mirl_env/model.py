@@ -25,7 +25,7 @@ import scipy.sparse as sp
 from mirl_env.constants import HEADING_DELTA, N_ACTIONS, N_HEADINGS, Action
 from mirl_env.maps import GridMap
 
-__all__ = ["Motion", "action_noise", "compile_motion"]
+__all__ = ["Motion", "NoiseSampler", "action_noise", "compile_motion"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -46,6 +46,56 @@ def action_noise(success: float, n_actions: int = N_ACTIONS, *, reliable_stop: b
         M[Action.STOP] = 0.0
         M[Action.STOP, Action.STOP] = 1.0
     return M
+
+
+@dataclass(frozen=True, eq=False)
+class NoiseSampler:
+    """How a uniform number ``u`` in [0, 1) becomes the executed action: the one sampling rule.
+
+    For intended action ``a`` the outcomes are taken in ``order[a]`` (the intended action
+    first, then the others in action order) and ``u`` selects the first whose cumulative
+    probability exceeds it. The scalar stepper and the batch stepper both draw executed
+    actions through this table, so equal uniforms give equal actions.
+
+    Attributes:
+        order: ``order[a, k]``, (A, A): the k-th outcome tried for intended action ``a``.
+        thresholds: ``cum[a, k]``, (A, A): cumulative probability up to and including
+            ``order[a, k]``; +inf from the last outcome of nonzero probability on, so
+            that rounding never selects an impossible action.
+    """
+
+    order: IntArray
+    thresholds: npt.NDArray[np.float64]
+
+    @classmethod
+    def from_noise(cls, noise: npt.NDArray[np.float64]) -> NoiseSampler:
+        """The sampler of ``M[a, e]`` (:func:`action_noise`), shape (A, A)."""
+        M = np.asarray(noise, dtype=np.float64)
+        A = M.shape[0]
+        order = np.array([[a] + [e for e in range(A) if e != a] for a in range(A)], dtype=np.int64)
+        probs = np.take_along_axis(M, order, axis=1)
+        cum = np.cumsum(probs, axis=1)
+        for a in range(A):
+            cum[a, np.flatnonzero(probs[a] > 0)[-1] :] = np.inf
+        for arr in (order, cum):
+            arr.setflags(write=False)
+        return cls(order, cum)
+
+    def sample(self, intended: npt.ArrayLike, u: npt.ArrayLike) -> IntArray:
+        """Executed actions for ``intended`` actions and uniforms ``u`` of the same shape."""
+        a = np.asarray(intended, dtype=np.int64)
+        k = (np.asarray(u)[..., None] >= self.thresholds[a]).sum(axis=-1)
+        return self.order[a, k]
+
+    def rows(self) -> list[list[tuple[float, int]]]:
+        """Per intended action, its (threshold, outcome) pairs up to the last possible
+        outcome: the same table as Python lists, for a fast scalar step."""
+        out = []
+        for a in range(self.order.shape[0]):
+            finite = int(np.isfinite(self.thresholds[a]).sum())
+            pairs = [(float(self.thresholds[a, k]), int(self.order[a, k])) for k in range(finite)]
+            out.append([*pairs, (float("inf"), int(self.order[a, finite]))])
+        return out
 
 
 @dataclass(frozen=True, eq=False)

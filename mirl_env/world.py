@@ -8,7 +8,10 @@ adapters over :class:`PatrolWorld`, and mirl_learn reads the same :class:`WorldM
 The step, in order: patrollers that face each other within range start an interaction
 (their macros override their actions); every robot's intended action is turned into the
 executed one by the noise model; all move through ``next_pose``; then detection and the
-goal are checked on the new poses.
+goal are checked on the new poses. :class:`mirl_env.batch.BatchPatrol` steps B worlds'
+patrollers by the same rules at once (the same :class:`~mirl_env.interaction.InteractionRule`
+and :class:`~mirl_env.model.NoiseSampler`; a parity test holds the two to identical
+trajectories under equal uniforms).
 """
 
 from __future__ import annotations
@@ -25,10 +28,10 @@ import scipy.sparse as sp
 from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, PATROLLER_CELLS, SUBJECT_CELLS
 from mirl_env.features import feature_table
-from mirl_env.interaction import MACROS, interaction_partners, macro_length
+from mirl_env.interaction import InteractionRule, compile_interaction
 from mirl_env.maps import GridMap, MapError, load_map
 from mirl_env.mdp import value_iteration
-from mirl_env.model import Motion, action_noise, compile_motion
+from mirl_env.model import Motion, NoiseSampler, action_noise, compile_motion
 from mirl_env.sensing import detection_table, visible_cells
 
 __all__ = ["Interaction", "PatrolWorld", "StepResult", "WorldModel", "resolve_config", "world_model"]
@@ -66,7 +69,7 @@ class WorldModel:
         true_weights: ``true_weights[n, k]``, (N, K).
         true_Q: ``true_Q[n, p, a]``, (N, P, A), discounted optimal action values.
         true_policy: ``true_policy[n, p]``, (N, P), the greedy (value-iteration) policy.
-        partners: ``partners[p, q]``, sparse bool (P, P): poses that trigger an interaction.
+        interaction: the corridor interaction rule (trigger table, macros, cooldown).
         detects: ``detects[p, cs]``, sparse bool (P, Cs).
         patrol_start_poses: (M,) patroller poses on hallway cells, where episodes start.
         subject_start: the subject's start pose.
@@ -82,7 +85,7 @@ class WorldModel:
     true_weights: npt.NDArray[np.float64]
     true_Q: npt.NDArray[np.float64]
     true_policy: npt.NDArray[np.int64]
-    partners: sp.csr_matrix
+    interaction: InteractionRule
     detects: sp.csr_matrix
     patrol_start_poses: npt.NDArray[np.int64]
     subject_start: int
@@ -106,6 +109,16 @@ class WorldModel:
     def subject_noise(self) -> npt.NDArray[np.float64]:
         """``M[a, e]`` of the subject, (A, A); its STOP never fails."""
         return action_noise(self.config.subject.success, reliable_stop=True)
+
+    @functools.cached_property
+    def patroller_sampler(self) -> NoiseSampler:
+        """How a uniform becomes a patroller's executed action (the world's one sampling rule)."""
+        return NoiseSampler.from_noise(self.patroller_noise)
+
+    @functools.cached_property
+    def subject_sampler(self) -> NoiseSampler:
+        """How a uniform becomes the subject's executed action."""
+        return NoiseSampler.from_noise(self.subject_noise)
 
     def visible(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
         """``visible[row, col]``, (H, W): where L sees a patroller at this observability."""
@@ -170,7 +183,14 @@ def _compile(config_json: str) -> WorldModel:
         true_weights=weights,
         true_Q=true_Q,
         true_policy=true_policy,
-        partners=interaction_partners(grid_map, patroller, max_range=config.interaction.range),
+        interaction=compile_interaction(
+            grid_map,
+            patroller,
+            enabled=config.interaction.enabled,
+            max_range=config.interaction.range,
+            cooldown=config.interaction.cooldown,
+            macros=config.interaction.macro_actions(),
+        ),
         detects=detection_table(
             grid_map, patroller, subject, radius=config.sensing.detection_radius, fov_degrees=config.sensing.fov_degrees
         ),
@@ -189,21 +209,6 @@ def _facing_nearest(grid_map: GridMap, patroller: Motion, start: tuple[int, int]
     d = hall - np.array(start)
     nearest = d[np.argmin(np.hypot(d[:, 0], d[:, 1]))]
     return int(np.argmax([nearest[0] * dr + nearest[1] * dc for dr, dc in HEADING_DELTA]))
-
-
-def _cdf_rows(M: npt.NDArray[np.float64]) -> list[list[tuple[float, int]]]:
-    """Per intended action, (cumulative probability, executed action) for the nonzero
-    entries of ``M[a, e]``, intended action first (it is the likeliest)."""
-    rows = []
-    for a in range(M.shape[0]):
-        order = [a] + [e for e in range(M.shape[1]) if e != a]
-        cum, row = 0.0, []
-        for e in order:
-            if M[a, e] > 0:
-                cum += float(M[a, e])
-                row.append((cum, e))
-        rows.append(row)
-    return rows
 
 
 def world_model(config: EnvConfig) -> WorldModel:
@@ -234,10 +239,12 @@ class StepResult:
 
 
 class PatrolWorld:
-    """The state of a running world and its step.
+    """The state of a running world and its step (the scalar stepper).
 
     Randomness comes only from the Generator given to :meth:`reset`; uniforms are drawn
-    from it in blocks (the same seed gives the same episode).
+    from it in blocks (the same seed gives the same episode): at reset one per patroller
+    without a fixed start, at each step one per patroller not running a macro (in order),
+    then one for the subject. :meth:`step` can instead be handed those uniforms.
     """
 
     _BLOCK = 512
@@ -253,21 +260,24 @@ class PatrolWorld:
         self._next_s = model.subject.next_pose.tolist()
         self._policy = model.true_policy.tolist()
         self._rewards = [model.reward(i).tolist() for i in range(self.n)]
-        pt = model.partners
-        self._partners = [frozenset(pt.indices[pt.indptr[p] : pt.indptr[p + 1]].tolist()) for p in range(pt.shape[0])]
+        rule = model.interaction
+        self._partners = rule.partner_sets
         dt = model.detects
         self._detects = [frozenset(dt.indices[dt.indptr[p] : dt.indptr[p + 1]].tolist()) for p in range(dt.shape[0])]
         self._seen_cell = model.visible_patroller_cells(self.observability).tolist()
+        self._pose_cell = model.patroller.pose_cell.tolist()
+        self._subject_cell = model.subject.pose_cell.tolist()
         self._rc_p: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.patroller.pose_rc]
         self._rc_s: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.subject.pose_rc]
-        self._p_cdf = _cdf_rows(model.patroller_noise)
-        self._s_cdf = _cdf_rows(model.subject_noise)
+        self._p_cdf = model.patroller_sampler.rows()
+        self._s_cdf = model.subject_sampler.rows()
         ic = cfg.interaction
-        self._interact = ic.enabled
+        self._interact = rule.enabled
         self._profile: tuple[str, str] = (ic.equilibrium[0], ic.equilibrium[1])
-        self._macro = [tuple(int(a) for a in MACROS[s]) for s in self._profile]
-        self._macro_len = macro_length(self._profile)
-        self._cooldown_len = ic.cooldown
+        table = rule.macro_table.tolist()
+        self._macro = [table[rule.strategy_index(s)] for s in self._profile]
+        self._macro_len = rule.length(self._profile)
+        self._cooldown_len = rule.cooldown
         self._starts = [cfg.patrollers.agents[a].start for a in cfg.agent_names]
         self.rng: np.random.Generator = np.random.default_rng()
         self._u: list[float] = []
@@ -283,13 +293,13 @@ class PatrolWorld:
         self._ui += 1
         return u
 
-    def _noisy(self, a: int, cdf: list[list[tuple[float, int]]]) -> int:
-        """The executed action for intended ``a``, drawn from row ``a`` of a noise matrix."""
-        u = self._uniform()
+    @staticmethod
+    def _noisy(a: int, u: float, cdf: list[list[tuple[float, int]]]) -> int:
+        """The executed action for intended ``a`` and uniform ``u`` (:class:`NoiseSampler`'s rule)."""
         for threshold, e in cdf[a]:
             if u < threshold:
                 return e
-        return cdf[a][-1][1]
+        raise AssertionError("unreachable: the last threshold is infinite")
 
     # --- episode ----------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, *, patroller_poses: Sequence[int] | None = None) -> None:
@@ -321,7 +331,7 @@ class PatrolWorld:
 
     def _observe(self) -> None:
         for i, p in enumerate(self.patrollers):
-            s = self._seen_cell[p >> 2]
+            s = self._seen_cell[self._pose_cell[p]]
             self.seen_now[i] = s
             if s:
                 self.last_seen[i] = p
@@ -334,9 +344,23 @@ class PatrolWorld:
     def patroller_reward(self, i: int, pose: int, action: int) -> float:
         return self._rewards[i][pose][action]
 
-    def step(self, patroller_actions: Sequence[int] | None, subject_action: int) -> StepResult:
-        """Advance one step. ``patroller_actions=None`` uses the true policies."""
+    def step(
+        self,
+        patroller_actions: Sequence[int] | None,
+        subject_action: int,
+        *,
+        uniforms: Sequence[float] | None = None,
+    ) -> StepResult:
+        """Advance one step. ``patroller_actions=None`` uses the true policies.
+
+        ``uniforms``: N + 1 numbers in [0, 1), patroller ``i``'s at ``i`` (unused while it
+        runs a macro) and the subject's last, instead of draws from the episode's stream.
+        """
         n = self.n
+        if uniforms is not None and len(uniforms) != n + 1:
+            raise ValueError(
+                f"uniforms needs {n + 1} numbers (one per patroller, then the subject's), got {len(uniforms)}"
+            )
         intended = list(patroller_actions) if patroller_actions is not None else self.policy_actions()
         executed = [0] * n
         interactions: list[Interaction] = []
@@ -345,11 +369,11 @@ class PatrolWorld:
         for i in range(n):
             state = self._in_macro[i]
             if state is None:
-                executed[i] = self._noisy(intended[i], self._p_cdf)
+                u = self._uniform() if uniforms is None else uniforms[i]
+                executed[i] = self._noisy(intended[i], u, self._p_cdf)
             else:
                 partner, role, k = state
-                a = self._macro[role][k] if k < len(self._macro[role]) else 1  # STOP once the macro ends
-                intended[i] = executed[i] = a
+                intended[i] = executed[i] = self._macro[role][k]  # STOP-padded to the profile's length
                 if role == 0:
                     pair = (i, partner)
                     interactions.append(Interaction(pair, self._profile, k, self._macro_len))
@@ -362,9 +386,10 @@ class PatrolWorld:
                     self._in_macro[i] = (partner, role, k + 1)
         nxt = self._next_p
         self.patrollers = [nxt[p][e] for p, e in zip(self.patrollers, executed, strict=True)]
-        self.subject = self._next_s[self.subject][self._noisy(int(subject_action), self._s_cdf)]
+        u_s = self._uniform() if uniforms is None else uniforms[n]
+        self.subject = self._next_s[self.subject][self._noisy(int(subject_action), u_s, self._s_cdf)]
         self.t += 1
-        cell = self.subject >> 2
+        cell = self._subject_cell[self.subject]
         self.detected = any(cell in self._detects[p] for p in self.patrollers)
         self.at_goal = cell in self.model.goal_cells
         self._observe()

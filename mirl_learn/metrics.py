@@ -79,7 +79,7 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     true_pi = np.asarray(model.true_policy)
     pi = np.asarray(learned.policies)
     N = true_pi.shape[0]
-    partners = model.partners.tocoo()
+    partners = model.interaction.partners.tocoo()
     p, q = partners.row, partners.col
     true_eq = tuple(model.config.interaction.equilibrium)
     true_first = [int(MACROS[s][0]) for s in true_eq]

@@ -7,8 +7,10 @@ From the sightings of each patroller (its pose, or nothing when occluded) at eac
   (FORWARD into a wall and STOP) is left out, and so is one no action explains;
 * the observed states ``Obs(S)``: the poses on cells L can see;
 * the interactions L saw: both patrollers seen as they trigger one (facing each other in
-  range, per the compiled ``partners`` table) and on the next step, with the profile read
-  off their first macro actions. Pairs inside a seen interaction are marked, so that a
+  range, per the world's compiled :class:`~mirl_env.interaction.InteractionRule`) and on
+  the next step, with the profile read off their first macro actions (the rule's
+  ``identify``); the steps of the interaction are those of the profile L *saw* (its macro
+  length), never the world's true one. Pairs inside a seen interaction are marked, so that a
   learner that models interactions can leave them out of the patrollers' own behaviour.
 """
 
@@ -20,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mirl_env.interaction import MACROS, STRATEGIES, macro_length
 from mirl_env.logs import EpisodeLog, LogError
 from mirl_env.world import WorldModel
 
@@ -85,9 +86,6 @@ class Observations:
         return np.bincount(seen[seen >= 0], minlength=len(self.observed_states)).astype(np.float64)
 
 
-_FIRST_ACTION = {int(MACROS[s][0]): s for s in STRATEGIES}  # each strategy's macro starts differently
-
-
 def identifiable_actions(next_pose: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
     """``ok[p, a]``, (P, A): executing action a at pose p leads where no other action does,
     so L can tell which action it was (FORWARD into a wall and STOP cannot be told apart).
@@ -122,8 +120,8 @@ def from_sightings(model: WorldModel, sightings: npt.ArrayLike, visible: npt.Arr
         explain.append(np.where(unique, first, -1))
     interactions: list[ObservedInteraction] = []
     inside = np.zeros((N, max(T1 - 1, 0)), dtype=bool)
-    partners = model.partners.tocsr()
-    length = macro_length(tuple(model.config.interaction.equilibrium))
+    rule = model.interaction
+    partners = rule.partners
     busy_until = np.full(N, -1)
     for i in range(N):
         for j in range(i + 1, N):
@@ -133,12 +131,13 @@ def from_sightings(model: WorldModel, sightings: npt.ArrayLike, visible: npt.Arr
                 pi_, pj = seen[i, t], seen[j, t]
                 if pi_ < 0 or pj < 0 or not partners[pi_, pj]:
                     continue
-                si, sj = _FIRST_ACTION.get(int(explain[i][t])), _FIRST_ACTION.get(int(explain[j][t]))
-                if si is None or sj is None:
+                profile = rule.identify((int(explain[i][t]), int(explain[j][t])))
+                if profile is None:
                     continue
-                interactions.append(ObservedInteraction(t, (i, j), (si, sj)))
+                interactions.append(ObservedInteraction(t, (i, j), profile))
+                length = rule.length(profile)
                 inside[[i, j], t : t + length] = True
-                busy_until[[i, j]] = t + length - 1 + model.config.interaction.cooldown
+                busy_until[[i, j]] = t + length - 1 + rule.cooldown
     pairs, times, in_inter = [], [], []
     for n in range(N):
         (ts,) = np.nonzero(explain[n] >= 0)

@@ -1,9 +1,8 @@
-"""Batch Monte Carlo projection of the patrollers, with interactions, over mirl_env's tables.
+"""Batch Monte Carlo projection of the patrollers: conditioning and occupancy over the batch stepper.
 
-Thousands of joint rollouts step at once in numpy: intended actions from each patroller's
-policy, the world's noise matrix, ``next_pose``, the interaction trigger ``partners`` and
-the corridor game's macros, exactly as :class:`mirl_env.world.PatrolWorld` steps them.
-Each rollout may follow a different equilibrium profile, drawn from given weights (how
+Thousands of joint rollouts step at once through :class:`mirl_env.batch.BatchPatrol`, the
+world's own rules (noise, ``next_pose``, the interaction rule) vectorised over rollouts:
+the intended actions come from the policies L learned instead of the true ones. Each rollout may follow a different equilibrium profile, drawn from given weights (how
 mIRL*+Interaction mixes its candidate equilibria).
 
 Each patroller starts from a known pose at a known time (its last, or first, sighting) or,
@@ -21,15 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
 
-from mirl_env.interaction import MACROS, STRATEGIES
+from mirl_env.batch import BatchPatrol
 from mirl_env.world import WorldModel
 
 __all__ = ["Rollouts", "occupancy", "simulate", "visit_counts"]
-
-_MACRO_TABLE = np.array([[int(a) for a in MACROS[s]] + [1] * (3 - len(MACROS[s])) for s in STRATEGIES])  # (5, 3)
-_DENSE_LIMIT = 6000  # dense (P, P) trigger table below this many poses
 
 
 @dataclass(frozen=True)
@@ -55,15 +50,6 @@ class Rollouts:
     interacting: npt.NDArray[np.bool_]
     executed: npt.NDArray[np.int64]
     consistent: bool = True
-
-
-def _partner_lookup(model: WorldModel):
-    P = model.patroller.n_poses
-    if P <= _DENSE_LIMIT:
-        dense = model.partners.toarray()
-        return lambda a, b: dense[a, b]
-    partners = sp.csr_matrix(model.partners)
-    return lambda a, b: np.asarray(partners[a, b]).ravel().astype(bool)
 
 
 def simulate(
@@ -114,11 +100,7 @@ def simulate(
     start_times = [s[1] for s in starts if s is not None]
     t0 = (min(start_times) if start_times else 0) if t0 is None else t0
     B = n_rollouts
-    nxt = model.patroller.next_pose
-    cum = np.cumsum(model.patroller_noise, axis=1)  # (A, A)
-    cum[:, -1] = 1.0
     profiles = list(equilibria) if equilibria is not None else [tuple(model.config.interaction.equilibrium)]
-    prof_idx = np.array([[STRATEGIES.index(s) for s in p] for p in profiles], dtype=np.int64)  # (E, 2)
     if equilibrium_weights is None:
         ew = np.full(len(profiles), 1.0 / len(profiles))
     else:
@@ -132,15 +114,12 @@ def simulate(
         eq = np.asarray(rollout_equilibria, dtype=np.int64)
         if eq.shape != (B,) or eq.min() < 0 or eq.max() >= len(profiles):
             raise ValueError(f"rollout_equilibria must be {B} indices into the {len(profiles)} candidates")
-    lookup = _partner_lookup(model)
-    macro_len = 3
-    cooldown_len = model.config.interaction.cooldown
-    interact = interactions and model.config.interaction.enabled and N >= 2
+    batch = BatchPatrol(model, B, profiles=profiles, interactions=interactions, n_patrollers=N)
+    batch.profile[:] = eq
 
     poses = np.full((B, steps + 1, N), -1, dtype=np.int64)
     inter = np.zeros((B, steps, N), dtype=bool)
     exe = np.full((B, steps, N), -1, dtype=np.int64)
-    cur = np.full((B, N), -1, dtype=np.int64)
     begin = np.empty(N, dtype=np.int64)
     for n, s in enumerate(starts):
         begin[n] = t0 if s is None else s[1]
@@ -150,16 +129,12 @@ def simulate(
 
     def activate(n: int) -> None:
         s = starts[n]
-        cur[:, n] = uniform[rng.integers(0, len(uniform), size=B)] if s is None else int(s[0])
+        batch.poses[:, n] = uniform[rng.integers(0, len(uniform), size=B)] if s is None else int(s[0])
 
     for n in range(N):
         if begin[n] == t0:
             activate(n)
-    poses[:, 0] = cur
-    macro_k = np.full((B, N), -1, dtype=np.int64)  # next macro step, -1 when free
-    macro_s = np.zeros((B, N), dtype=np.int64)  # strategy index of the running macro
-    partner = np.full((B, N), -1, dtype=np.int64)
-    cooldown = {(i, j): np.zeros(B, dtype=np.int64) for i in range(N) for j in range(i + 1, N)}
+    poses[:, 0] = batch.poses
     seen = None
     consistent = True
     cond_until = -1 if condition_until is None else int(condition_until)
@@ -167,53 +142,24 @@ def simulate(
         seen = np.asarray(watched_cells, dtype=bool)
         if seen.shape != (model.patroller.n_cells,):
             raise ValueError(f"watched_cells has shape {seen.shape}; expected ({model.patroller.n_cells},)")
+    pose_cell = model.patroller.pose_cell
     pi_flat = pi.ravel()
     offsets = np.arange(N)[None, :] * P
     uniforms = rng.random((steps, B, N))
     for i in range(steps):
         t = t0 + i
-        active = cur >= 0
-        if interact:
-            for (a, b), cool in cooldown.items():
-                ok = active[:, a] & active[:, b] & (macro_k[:, a] < 0) & (macro_k[:, b] < 0) & (cool == 0)
-                if ok.any():
-                    idx = np.flatnonzero(ok)
-                    hit = idx[lookup(cur[idx, a], cur[idx, b])]
-                    if len(hit):
-                        macro_k[hit, a] = macro_k[hit, b] = 0
-                        macro_s[hit, a] = prof_idx[eq[hit], 0]
-                        macro_s[hit, b] = prof_idx[eq[hit], 1]
-                        partner[hit, a], partner[hit, b] = b, a
-        safe = np.where(active, cur, 0)
-        intended = pi_flat[safe + offsets]  # (B, N)
-        executed = (uniforms[i][..., None] > cum[intended]).sum(axis=-1)
-        in_macro = macro_k >= 0
-        if in_macro.any():
-            mk = np.where(in_macro, macro_k, 0)
-            executed = np.where(in_macro, _MACRO_TABLE[macro_s, mk], executed)
-            inter[:, i] = in_macro
-            done = in_macro & (macro_k + 1 >= macro_len)
-            macro_k = np.where(in_macro, macro_k + 1, macro_k)
-            if done.any():
-                for (a, b), cool in cooldown.items():
-                    ended = done[:, a] & (partner[:, a] == b)
-                    cool[ended] = cooldown_len + 1  # as in PatrolWorld: `cooldown` whole steps
-                macro_k[done] = -1
-                partner[done] = -1
-        for cool in cooldown.values():
-            np.subtract(cool, 1, out=cool, where=cool > 0)
-        moved = nxt[safe, executed]
-        exe[:, i] = np.where(active, executed, -1)
-        cur = np.where(active, moved, -1)
+        intended = pi_flat[np.maximum(batch.poses, 0) + offsets]  # (B, N)
+        exe[:, i], inter[:, i] = batch.step(intended, uniforms[i])
         for n in range(N):
             if begin[n] == t + 1:
                 activate(n)
+        cur = batch.poses
         poses[:, i + 1] = cur
         if seen is not None and t + 1 <= cond_until:
             # L saw no patroller on its visible cells at t + 1: rollouts that put one there
             # are replaced by copies of consistent ones (resampling keeps B particles)
             started = (begin < t + 1)[None, :] & (cur >= 0)
-            bad = (seen[np.maximum(cur, 0) >> 2] & started).any(axis=1)
+            bad = (seen[pose_cell[np.maximum(cur, 0)]] & started).any(axis=1)
             if bad.any():
                 good = np.flatnonzero(~bad)
                 if len(good):
@@ -221,10 +167,7 @@ def simulate(
                     dst = np.flatnonzero(bad)
                     for arr in (poses, inter, exe):
                         arr[dst] = arr[src]
-                    for arr in (cur, macro_k, macro_s, partner, eq):
-                        arr[dst] = arr[src]
-                    for cool in cooldown.values():
-                        cool[dst] = cool[src]
+                    batch.copy_worlds(dst, src)
                 else:
                     consistent = False
     weights = np.full(B, 1.0 / B)

@@ -214,7 +214,7 @@ def test_simulation_is_deterministic_under_a_seed() -> None:
 def test_rollout_equilibria_select_the_macros() -> None:
     # a head-on meeting two cells apart: the interaction starts on the first step
     p0, p1 = PAT.pose(16, 4, 1), PAT.pose(16, 6, 3)
-    assert MODEL.partners[p0, p1]
+    assert MODEL.interaction.partners[p0, p1]
     roll = simulate(
         MODEL,
         MODEL.true_policy,

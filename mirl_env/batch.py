@@ -1,0 +1,171 @@
+"""The batch stepper: the patrollers of B worlds, stepped at once by the world's rules.
+
+:class:`BatchPatrol` is the vectorised twin of :class:`mirl_env.world.PatrolWorld`'s
+patroller step. It reads the same compiled tables (``next_pose``, the
+:class:`~mirl_env.interaction.InteractionRule`, the :class:`~mirl_env.model.NoiseSampler`),
+and given the same uniforms it produces the same trajectories, world by world (a parity
+test holds it to that over thousands of steps with interactions). Projections (B rollouts
+of what the patrollers may do), the native vector env and anything else that needs many
+worlds at once step through it.
+
+Each world may follow its own equilibrium profile (an index into ``profiles``), which is
+how a learner mixes candidate equilibria. A patroller with pose -1 is *inactive*: it
+neither moves nor interacts (a projection activates patrollers at their first sighting).
+
+The step, as in the scalar world: pairs of free, active patrollers (in order (0, 1), (0, 2),
+..., (1, 2), ...) that face each other within range and are out of cooldown start the
+world's profile; running macros override the intended actions, everyone else's executed
+action is drawn from its uniform; a macro ends after its profile's length and the pair
+then sits out ``cooldown`` steps; all move through ``next_pose``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from mirl_env.world import WorldModel
+
+__all__ = ["BatchPatrol"]
+
+IntArray = npt.NDArray[np.int64]
+
+
+class BatchPatrol:
+    """The patrollers of ``n_worlds`` worlds and their interaction state.
+
+    Array axes: ``B`` worlds, ``N`` patrollers, ``E`` equilibrium profiles.
+
+    Attributes:
+        poses: ``poses[b, n]``, (B, N): patroller n's pose in world b, -1 while inactive.
+        profile: ``profile[b]``, (B,): the index into ``profiles`` world b interacts by.
+        macro_step: ``k[b, n]``, (B, N): the next step of a running macro, -1 when free.
+        macro_strategy: ``s[b, n]``, (B, N): the strategy of the running macro.
+        macro_length: ``len[b, n]``, (B, N): steps of the running interaction.
+        partner: ``partner[b, n]``, (B, N): the other patroller of the interaction, -1.
+        cooldown: ``cool[b, k]``, (B, pairs): steps the k-th pair (in :attr:`pairs`) still
+            sits out.
+
+    Args:
+        model: the compiled world.
+        n_worlds: B.
+        profiles: candidate profiles (strategy names, first patroller first); default the
+            config's true equilibrium.
+        interactions: False turns interactions off (whatever the config says).
+        n_patrollers: N (default: the config's patrollers).
+    """
+
+    def __init__(
+        self,
+        model: WorldModel,
+        n_worlds: int,
+        *,
+        profiles: Sequence[Sequence[str]] | None = None,
+        interactions: bool = True,
+        n_patrollers: int | None = None,
+    ):
+        if n_worlds < 1:
+            raise ValueError(f"n_worlds must be at least 1, got {n_worlds}")
+        self.model = model
+        rule = model.interaction
+        self.rule = rule
+        N = len(model.agents) if n_patrollers is None else n_patrollers
+        B = n_worlds
+        self.profiles = [tuple(p) for p in (profiles or [model.config.interaction.equilibrium])]
+        self._profile_idx = rule.profile_indices(self.profiles)  # (E, 2)
+        self._profile_len = rule.profile_lengths(self.profiles)  # (E,)
+        self.interacts = interactions and rule.enabled and N >= 2
+        self.pairs = [(i, j) for i in range(N) for j in range(i + 1, N)]
+        self.poses: IntArray = np.full((B, N), -1, dtype=np.int64)
+        self.profile: IntArray = np.zeros(B, dtype=np.int64)
+        self.macro_step: IntArray = np.full((B, N), -1, dtype=np.int64)
+        self.macro_strategy: IntArray = np.zeros((B, N), dtype=np.int64)
+        self.macro_length: IntArray = np.zeros((B, N), dtype=np.int64)
+        self.partner: IntArray = np.full((B, N), -1, dtype=np.int64)
+        self.cooldown: IntArray = np.zeros((B, len(self.pairs)), dtype=np.int64)
+        self._next = model.patroller.next_pose
+        self._sampler = model.patroller_sampler
+
+    @property
+    def n_worlds(self) -> int:
+        return int(self.poses.shape[0])
+
+    @property
+    def n_patrollers(self) -> int:
+        return int(self.poses.shape[1])
+
+    def reset(self, worlds: npt.ArrayLike | None = None) -> None:
+        """Clear the interaction state of ``worlds`` (default all); poses are the caller's."""
+        w = slice(None) if worlds is None else np.asarray(worlds)
+        self.macro_step[w] = -1
+        self.macro_strategy[w] = 0
+        self.macro_length[w] = 0
+        self.partner[w] = -1
+        self.cooldown[w] = 0
+
+    def _trigger(self, active: npt.NDArray[np.bool_]) -> None:
+        k, s = self.macro_step, self.poses
+        for c, (a, b) in enumerate(self.pairs):
+            ok = active[:, a] & active[:, b] & (k[:, a] < 0) & (k[:, b] < 0) & (self.cooldown[:, c] == 0)
+            if not ok.any():
+                continue
+            idx = np.flatnonzero(ok)
+            hit = idx[self.rule.triggers(s[idx, a], s[idx, b])]
+            if len(hit):
+                prof = self.profile[hit]
+                k[hit, a] = k[hit, b] = 0
+                self.macro_strategy[hit, a] = self._profile_idx[prof, 0]
+                self.macro_strategy[hit, b] = self._profile_idx[prof, 1]
+                self.macro_length[hit, a] = self.macro_length[hit, b] = self._profile_len[prof]
+                self.partner[hit, a], self.partner[hit, b] = b, a
+
+    def step(self, intended: npt.ArrayLike, uniforms: npt.ArrayLike) -> tuple[IntArray, npt.NDArray[np.bool_]]:
+        """Advance every world one step.
+
+        Args:
+            intended: ``a[b, n]``, (B, N): each patroller's intended action (ignored while
+                it runs a macro or is inactive).
+            uniforms: ``u[b, n]``, (B, N) in [0, 1): the draw that turns an intended action
+                into the executed one (unused while a macro runs).
+
+        Returns:
+            ``executed[b, n]`` (B, N), -1 for inactive patrollers, and ``interacting[b, n]``
+            (B, N) bool: whether patroller n ran a macro on this step.
+        """
+        active = self.poses >= 0
+        if self.interacts:
+            self._trigger(active)
+        executed = self._sampler.sample(np.where(active, intended, 0), uniforms)
+        k = self.macro_step
+        in_macro = k >= 0
+        if in_macro.any():
+            executed = np.where(in_macro, self.rule.macro_table[self.macro_strategy, np.maximum(k, 0)], executed)
+            done = in_macro & (k + 1 >= self.macro_length)
+            k[in_macro] += 1
+            if done.any():
+                for c, (a, b) in enumerate(self.pairs):
+                    ended = done[:, a] & (self.partner[:, a] == b)
+                    # +1: the count goes down at the end of this very step (as in PatrolWorld)
+                    self.cooldown[ended, c] = self.rule.cooldown + 1
+                k[done] = -1
+                self.partner[done] = -1
+        np.subtract(self.cooldown, 1, out=self.cooldown, where=self.cooldown > 0)
+        safe = np.maximum(self.poses, 0)
+        self.poses = np.where(active, self._next[safe, executed], -1)
+        return np.where(active, executed, -1), in_macro
+
+    def copy_worlds(self, dst: npt.ArrayLike, src: npt.ArrayLike) -> None:
+        """Overwrite worlds ``dst`` with copies of worlds ``src`` (resampling)."""
+        d, s = np.asarray(dst, dtype=np.int64), np.asarray(src, dtype=np.int64)
+        for arr in (
+            self.poses,
+            self.profile,
+            self.macro_step,
+            self.macro_strategy,
+            self.macro_length,
+            self.partner,
+            self.cooldown,
+        ):
+            arr[d] = arr[s]

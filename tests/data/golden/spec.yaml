@@ -1,0 +1,10 @@
+# The restructure's behaviour check (issue 10): both maps, all four methods, observability
+# 0.29 and 1.0, 60 observed steps.
+name: golden
+root_seed: 2026
+runs_per_point: 8
+factors:
+  config: [hallway, office]
+  method: [known-policy, random, mirl, mirl-interaction]
+  observability: [0.29, 1.0]
+  observe_steps: [60]

@@ -1,0 +1,58 @@
+"""The golden sweep: a fixed table of trials that pins the trial loop's behaviour.
+
+``tests/data/golden/results.csv`` was made by ``mirl sweep tests/data/golden/spec.yaml``
+on main at commit 335a594 with one deliberate change: the projection draws its patrollers'
+executed actions by the world's sampling rule (intended action first), the rule the scalar
+and batch steppers now share. Every later change that should not alter behaviour must
+reproduce it (``tests/test_golden.py`` checks a fast subset, ``scripts/check_golden.py``
+all of it).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+from mirl_learn.sweep import Trial, load_spec, trials
+
+GOLDEN_DIR = Path(__file__).parent / "data" / "golden"
+
+#: The columns that describe what a trial did (timings and ids left out).
+BEHAVIOUR = (
+    "outcome",
+    "steps",
+    "go_time",
+    "lba_joint",
+    "lba_patroller_0",
+    "lba_patroller_1",
+    "equilibrium",
+    "prediction_1",
+    "prediction_10",
+    "error",
+)
+
+
+def golden_trials() -> list[Trial]:
+    return trials(load_spec(GOLDEN_DIR / "spec.yaml"))
+
+
+def golden_rows() -> dict[str, dict[str, str]]:
+    with open(GOLDEN_DIR / "results.csv", encoding="utf-8", newline="") as fh:
+        return {r["trial_id"]: r for r in csv.DictReader(fh)}
+
+
+def _same(a: str, b: Any) -> bool:
+    b = "" if b is None else str(b)
+    if a == b:
+        return True
+    try:
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    except ValueError:
+        return False
+
+
+def compare_row(expected: dict[str, str], row: dict[str, Any]) -> dict[str, tuple[str, str]]:
+    """The behaviour columns where ``row`` differs from ``expected``: {column: (expected, got)}."""
+    return {c: (expected[c], str(row.get(c, ""))) for c in BEHAVIOUR if not _same(expected[c], row.get(c, ""))}
