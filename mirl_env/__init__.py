@@ -1,8 +1,9 @@
 """mirl_env: the patrol world of Bogert & Doshi (AAMAS 2014) as Gymnasium and PettingZoo envs.
 
 Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v0`` and
-``mirl/Penetrate-Office-v0`` and the PettingZoo ids ``mirl/Patrol-Hallway-v0`` and
-``mirl/Patrol-Office-v0`` (parallel and AEC).
+``mirl/Penetrate-Office-v0`` (with a native vector env,
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``) and the
+PettingZoo ids ``mirl/Patrol-Hallway-v0`` and ``mirl/Patrol-Office-v0`` (parallel and AEC).
 """
 
 from __future__ import annotations
@@ -44,7 +45,12 @@ def _register() -> None:
     for title, name in MAPS.items():
         gym_id = f"mirl/Penetrate-{title}-v0"
         if gym_id not in gymnasium.registry:
-            gymnasium.register(id=gym_id, entry_point="mirl_env.envs.penetrate:PenetrateEnv", kwargs={"map": name})
+            gymnasium.register(
+                id=gym_id,
+                entry_point="mirl_env.envs.penetrate:PenetrateEnv",
+                vector_entry_point="mirl_env.envs.vector:PenetrateVectorEnv",
+                kwargs={"map": name},
+            )
         pz_id = f"mirl/Patrol-{title}-v0"
         if pz_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", pz_id, "mirl_env.envs.patrol:parallel_env", kwargs={"map": name})

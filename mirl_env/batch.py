@@ -85,8 +85,12 @@ class BatchPatrol:
         self.macro_length: IntArray = np.zeros((B, N), dtype=np.int64)
         self.partner: IntArray = np.full((B, N), -1, dtype=np.int64)
         self.cooldown: IntArray = np.zeros((B, len(self.pairs)), dtype=np.int64)
-        self._next = model.patroller.next_pose
         self._sampler = model.patroller_sampler
+        # flat views of the compiled tables, for one-gather lookups in the step
+        self._n_actions = int(model.patroller.next_pose.shape[1])
+        self._next_flat: IntArray = model.patroller.next_pose.reshape(-1)  # [p * A + e]
+        self._macro_width = int(rule.macro_table.shape[1])
+        self._macro_flat: IntArray = rule.macro_table.reshape(-1)  # [s * L + k]
 
     @property
     def n_worlds(self) -> int:
@@ -141,9 +145,10 @@ class BatchPatrol:
         k = self.macro_step
         in_macro = k >= 0
         if in_macro.any():
-            executed = np.where(in_macro, self.rule.macro_table[self.macro_strategy, np.maximum(k, 0)], executed)
+            macro = self._macro_flat[self.macro_strategy * self._macro_width + np.maximum(k, 0)]
+            np.copyto(executed, macro, where=in_macro)
             done = in_macro & (k + 1 >= self.macro_length)
-            k[in_macro] += 1
+            k += in_macro
             if done.any():
                 for c, (a, b) in enumerate(self.pairs):
                     ended = done[:, a] & (self.partner[:, a] == b)
@@ -152,8 +157,8 @@ class BatchPatrol:
                 k[done] = -1
                 self.partner[done] = -1
         np.subtract(self.cooldown, 1, out=self.cooldown, where=self.cooldown > 0)
-        safe = np.maximum(self.poses, 0)
-        self.poses = np.where(active, self._next[safe, executed], -1)
+        moved = self._next_flat[np.maximum(self.poses, 0) * self._n_actions + executed]
+        self.poses = np.where(active, moved, -1)
         return np.where(active, executed, -1), in_macro
 
     def copy_worlds(self, dst: npt.ArrayLike, src: npt.ArrayLike) -> None:

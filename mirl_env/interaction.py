@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from mirl_env.constants import HEADING_DELTA, N_HEADINGS, WALL, Action
 from mirl_env.maps import GridMap
-from mirl_env.model import Motion
+from mirl_env.model import Motion, PairLookup
 
 __all__ = [
     "MACROS",
@@ -108,9 +108,6 @@ def interaction_partners(grid_map: GridMap, motion: Motion, *, max_range: int = 
     return sp.csr_matrix((data, (rows, cols)), shape=(motion.n_poses, motion.n_poses), dtype=bool)
 
 
-_DENSE_LIMIT = 6000  # a dense (P, P) trigger table below this many poses (36 MB of bools)
-
-
 @dataclass(frozen=True, eq=False)
 class InteractionRule:
     """The corridor interaction of one world, compiled once.
@@ -175,15 +172,12 @@ class InteractionRule:
         return [frozenset(pt.indices[pt.indptr[p] : pt.indptr[p + 1]].tolist()) for p in range(pt.shape[0])]
 
     @cached_property
-    def _dense_partners(self) -> npt.NDArray[np.bool_] | None:
-        return self.partners.toarray() if self.partners.shape[0] <= _DENSE_LIMIT else None
+    def _lookup(self) -> PairLookup:
+        return PairLookup(self.partners)
 
     def triggers(self, p: npt.NDArray[np.int64], q: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
         """``hit[b] = partners[p[b], q[b]]`` for arrays of poses (the batch stepper's view)."""
-        dense = self._dense_partners
-        if dense is not None:
-            return dense[p, q]
-        return np.asarray(self.partners[p, q]).ravel().astype(bool)
+        return self._lookup(p, q)
 
 
 def compile_interaction(

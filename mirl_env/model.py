@@ -25,7 +25,7 @@ import scipy.sparse as sp
 from mirl_env.constants import HEADING_DELTA, N_ACTIONS, N_HEADINGS, Action
 from mirl_env.maps import GridMap
 
-__all__ = ["Motion", "NoiseSampler", "action_noise", "compile_motion"]
+__all__ = ["Motion", "NoiseSampler", "PairLookup", "action_noise", "compile_motion"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -46,6 +46,37 @@ def action_noise(success: float, n_actions: int = N_ACTIONS, *, reliable_stop: b
         M[Action.STOP] = 0.0
         M[Action.STOP, Action.STOP] = 1.0
     return M
+
+
+class PairLookup:
+    """Vectorised membership ``table[row, col]`` of a sparse bool (R, C) table.
+
+    Dense (a flat bool array indexed by ``row * C + col``) when ``R * C <= dense_limit``,
+    else the sorted flat keys of the nonzeros, searched with ``np.searchsorted``.
+    """
+
+    def __init__(self, table: sp.csr_matrix, *, dense_limit: int = 1 << 24):
+        csr = sp.csr_matrix(table, dtype=bool)
+        csr.eliminate_zeros()
+        R, C = csr.shape
+        self.n_cols = int(C)
+        rows = np.repeat(np.arange(R, dtype=np.int64), np.diff(csr.indptr))
+        keys = np.sort(rows * C + csr.indices.astype(np.int64))
+        self.dense: npt.NDArray[np.bool_] | None = None
+        self.keys: IntArray = keys
+        if dense_limit >= R * C:
+            self.dense = np.zeros(R * C, dtype=bool)
+            self.dense[keys] = True
+
+    def __call__(self, rows: npt.ArrayLike, cols: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """``hit[...] = table[rows[...], cols[...]]`` (same shapes)."""
+        q = np.asarray(rows, dtype=np.int64) * self.n_cols + np.asarray(cols, dtype=np.int64)
+        if self.dense is not None:
+            return self.dense[q]
+        if len(self.keys) == 0:
+            return np.zeros(q.shape, dtype=bool)
+        i = np.minimum(np.searchsorted(self.keys, q), len(self.keys) - 1)
+        return np.asarray(self.keys[i] == q)
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,10 +112,26 @@ class NoiseSampler:
             arr.setflags(write=False)
         return cls(order, cum)
 
+    @cached_property
+    def _distinct_rows(self) -> tuple[npt.NDArray[np.float64], IntArray]:
+        """The distinct threshold rows (G, A) and the row of each intended action (A,)."""
+        rows, group = np.unique(self.thresholds, axis=0, return_inverse=True)
+        return rows, np.asarray(group, dtype=np.int64).reshape(-1)
+
     def sample(self, intended: npt.ArrayLike, u: npt.ArrayLike) -> IntArray:
-        """Executed actions for ``intended`` actions and uniforms ``u`` of the same shape."""
+        """Executed actions for ``intended`` actions and uniforms ``u`` of the same shape.
+
+        The outcome index is the number of thresholds of row ``a`` at or below ``u``
+        (``searchsorted(..., side="right")``: rows are non-decreasing), searched once per
+        distinct row (the patrollers' rows are all alike; the subject's STOP row differs)."""
         a = np.asarray(intended, dtype=np.int64)
-        k = (np.asarray(u)[..., None] >= self.thresholds[a]).sum(axis=-1)
+        uu = np.asarray(u, dtype=np.float64)
+        rows, group = self._distinct_rows
+        k = np.searchsorted(rows[0], uu, side="right")
+        for g in range(1, len(rows)):
+            m = group[a] == g
+            if m.any():
+                k[m] = np.searchsorted(rows[g], uu[m], side="right")
         return self.order[a, k]
 
     def rows(self) -> list[list[tuple[float, int]]]:
