@@ -11,24 +11,31 @@ from __future__ import annotations
 import gymnasium
 import pettingzoo
 
+from mirl_env.batch import BatchPatrol
 from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.constants import Action, Heading
-from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, env, parallel_env
+from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, env, parallel_env
+from mirl_env.interaction import InteractionRule
 from mirl_env.maps import GridMap, MapError, load_map, office_floor
+from mirl_env.model import NoiseSampler
 from mirl_env.world import PatrolWorld, WorldModel, world_model
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Action",
+    "BatchPatrol",
     "ConfigError",
     "EnvConfig",
     "GridMap",
     "Heading",
+    "InteractionRule",
     "MapError",
+    "NoiseSampler",
     "PatrolParallelEnv",
     "PatrolWorld",
     "PenetrateEnv",
+    "PenetrateVectorEnv",
     "WorldModel",
     "env",
     "load_config",

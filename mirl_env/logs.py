@@ -7,23 +7,39 @@ A log is one header line, one ``step`` line per time step and optionally one ``e
     {"type": "end", "t": 49, "outcome": "goal", "info": {}}
 
 ``seen`` is what the subject L observed; ``truth`` (optional) is ground truth kept apart for evaluation.
-:class:`EpisodeLogWriter` writes each record as one complete line and flushes it, so a crash leaves at most
-one torn final line; :func:`read_episode_log` validates every line and raises :class:`LogError` naming the
-file and the 1-based line number.
+Each record is a pydantic model below (:class:`HeaderRecord`, :class:`StepRecord`, :class:`EndRecord`), used
+by both sides: :class:`EpisodeLogWriter` validates and writes each record as one complete line and flushes it,
+so a crash leaves at most one torn final line; :func:`read_episode_log` validates every line and raises
+:class:`LogError` naming the file, the 1-based line number and the field.
 """
 
 from __future__ import annotations
 
 import json
+import reprlib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Annotated, Any, Literal, TypeVar, get_args
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    Field,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    ValidationError,
+    ValidationInfo,
+    model_serializer,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from mirl_env.constants import N_ACTIONS, N_HEADINGS
 
@@ -41,10 +57,10 @@ __all__ = [
 
 LOG_FORMAT = "mirl-episode-log"
 LOG_VERSION = 1
+Outcome = Literal["goal", "detected", "timeout", "stopped"]
 #: Allowed values of the end record's ``outcome``.
-OUTCOMES = ("goal", "detected", "timeout", "stopped")
+OUTCOMES: tuple[str, ...] = get_args(Outcome)
 
-Pose = tuple[int, int, int]
 IntArray = npt.NDArray[np.int64]
 
 
@@ -56,166 +72,211 @@ class LogError(ValueError):
         super().__init__(f"{path}, line {line}: {problem}")
 
 
-# --- validation shared by writer (raises ValueError) and reader (wraps it in LogError) -------------------
+# --- the records, validated alike by writer (ValueError) and reader (LogError) ---------------------------
 
 
-def _int(value: Any, what: str, low: int | None = None, high: int | None = None) -> int:
-    """``value`` as a Python int (numpy integers accepted, bools refused), optionally in ``[low, high)``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{what} must be an integer, got {value!r}")
-    value = int(value)
-    if (low is not None and value < low) or (high is not None and value >= high):
-        bounds = f">= {low}" if high is None else f"in {low}..{high - 1}"
-        raise ValueError(f"{what} must be {bounds}, got {value}")
-    return value
+Count = Annotated[StrictInt, Field(ge=0)]  # strict: bools, floats and strings are refused
+Index = Annotated[StrictInt, Field(ge=0, lt=2**63)]  # read into int64 arrays: larger values are refused, not overflowed
+Action = Annotated[StrictInt, Field(ge=0, lt=N_ACTIONS)]
+Name = Annotated[StrictStr, Field(min_length=1)]
 
 
-def _pose(value: Any, what: str) -> Pose:
-    """A ``[row, col, heading]`` triple of ints with row, col >= 0 and heading 0..3."""
-    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__") or len(value) != 3:
-        raise ValueError(f"{what} must be [row, col, heading], got {value!r}")
-    row, col, heading = value
-    return (_int(row, f"{what} row", 0), _int(col, f"{what} col", 0), _int(heading, f"{what} heading", 0, N_HEADINGS))
+def _agents(info: ValidationInfo) -> tuple[str, ...]:
+    """The header's agents: the validation context of the body's records."""
+    return tuple((info.context or {}).get("agents", ()))
 
 
-def _mapping(value: Any, what: str) -> Mapping[str, Any]:
+def _by_agent(value: Any, info: ValidationInfo) -> Any:
+    """A mapping keyed by exactly the header's agents, put in the header's order (checked before its values)."""
     if not isinstance(value, Mapping):
-        raise ValueError(f"{what} must be an object, got {type(value).__name__}")
-    return value
-
-
-def _per_agent(value: Any, agents: tuple[str, ...], what: str) -> Mapping[str, Any]:
-    """A mapping whose keys are exactly the header's agents."""
-    value = _mapping(value, what)
-    if set(value) != set(agents):
+        return value
+    if set(value) != set(agents := _agents(info)):
         unknown, missing = sorted(set(value) - set(agents)), sorted(set(agents) - set(value))
-        raise ValueError(f"{what} has unknown agents {unknown} and lacks {missing}; the header's agents are {agents}")
-    return value
+        raise ValueError(f"has unknown agents {unknown} and lacks {missing}; the header's agents are {agents}")
+    return {a: value[a] for a in agents}
 
 
-def _keys(record: Mapping[str, Any], required: Iterable[str], what: str) -> None:
-    missing = [key for key in required if key not in record]
-    if missing:
-        raise ValueError(f"{what} lacks {', '.join(repr(k) for k in missing)}")
+def _distinct(names: list[str]) -> list[str]:
+    if len(set(names)) != len(names):
+        raise ValueError(f"must be distinct, got {names}")
+    return names
 
 
-def _header(
-    *,
-    map_name: Any,
-    map_hash: Any,
-    config: Any,
-    seed: Any,
-    agents: Any,
-    visible_cells: Any,
-    observability: Any = None,
-    created: Any = None,
-) -> dict[str, Any]:
-    """The validated header record (``created`` defaults to now, UTC)."""
-    if not isinstance(map_name, str) or not isinstance(map_hash, str):
-        raise ValueError(f"map name and hash must be strings, got {map_name!r} and {map_hash!r}")
-    if isinstance(agents, str) or not isinstance(agents, Iterable):
-        raise ValueError(f"agents must be a list of names, got {agents!r}")
-    agents = list(agents)
-    if not agents or not all(isinstance(a, str) and a for a in agents) or len(set(agents)) != len(agents):
-        raise ValueError(f"agents must be distinct non-empty names, got {agents!r}")
-    if isinstance(visible_cells, np.ndarray):
-        visible_cells = visible_cells.tolist()
-    if isinstance(visible_cells, (str, Mapping)) or not isinstance(visible_cells, Iterable):
-        raise ValueError(f"visible_cells must be a list of [row, col], got {visible_cells!r}")
-    cells = []
-    for i, cell in enumerate(visible_cells):
-        if isinstance(cell, (str, Mapping)) or not hasattr(cell, "__len__") or len(cell) != 2:
-            raise ValueError(f"visible_cells[{i}] must be [row, col], got {cell!r}")
-        cells.append([_int(cell[0], f"visible_cells[{i}] row", 0), _int(cell[1], f"visible_cells[{i}] col", 0)])
-    if observability is not None:
-        if isinstance(observability, bool) or not isinstance(observability, (int, float)):
-            raise ValueError(f"observability must be a number or null, got {observability!r}")
-        observability = float(observability)
-    if created is None:
-        created = datetime.now(timezone.utc).isoformat(timespec="seconds")
+def _iso_time(text: str) -> str:
     try:
-        stamp = datetime.fromisoformat(created.replace("Z", "+00:00")) if isinstance(created, str) else None
+        datetime.fromisoformat(text.replace("Z", "+00:00"))
     except ValueError:
-        stamp = None
-    if stamp is None:
-        raise ValueError(f"'created' must be an ISO-8601 time, got {created!r}")
-    return {
-        "type": "header",
-        "format": LOG_FORMAT,
-        "version": LOG_VERSION,
-        "map": {"name": map_name, "hash": map_hash},
-        "config": dict(_mapping(config, "config")),
-        "seed": None if seed is None else _int(seed, "seed"),
-        "agents": agents,
-        "visible_cells": cells,
-        "observability": observability,
-        "created": created,
-    }
+        raise ValueError(f"must be an ISO-8601 time, got {text!r}") from None
+    return text
 
 
-def _truth(truth: Any, agents: tuple[str, ...]) -> dict[str, Any]:
-    """The validated ``truth`` object of a step; a missing ``interaction`` is taken as null."""
-    truth = _mapping(truth, "truth")
-    _keys(truth, ("poses", "actions", "executed"), "truth")
-    out: dict[str, Any] = {"poses": {}, "actions": {}, "executed": {}, "interaction": None}
-    for key in ("poses", "actions", "executed"):
-        given = _per_agent(truth[key], agents, f"truth.{key}")
-        for a in agents:
-            what = f"truth.{key}[{a!r}]"
-            out[key][a] = list(_pose(given[a], what)) if key == "poses" else _int(given[a], what, 0, N_ACTIONS)
-    inter = truth.get("interaction")
-    if inter is not None:
-        inter = _mapping(inter, "truth.interaction")
-        _keys(inter, ("agents", "profile", "step"), "truth.interaction")
-        names, profile = inter["agents"], inter["profile"]
-        if not isinstance(names, list | tuple) or len(names) < 2 or len(set(names)) != len(names):
-            raise ValueError(f"truth.interaction.agents must list two or more distinct agents, got {names!r}")
-        if any(name not in agents for name in names):
-            raise ValueError(f"truth.interaction.agents {list(names)} names an agent not among {agents}")
-        if not isinstance(profile, list | tuple) or len(profile) != len(names):
-            raise ValueError(f"truth.interaction.profile must hold one entry per agent, got {profile!r}")
-        if not all(isinstance(p, str) for p in profile):
-            raise ValueError(f"truth.interaction.profile must hold strings, got {profile!r}")
-        step = _int(inter["step"], "truth.interaction.step", 0)
-        out["interaction"] = {"agents": list(names), "profile": list(profile), "step": step}
-    return out
+class _Coordinates(BaseModel):
+    """A JSON array ``[row, col, ...]`` read into named fields, so that an error names the coordinate."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_array(cls, value: Any) -> Any:
+        names = tuple(cls.model_fields)
+        if isinstance(value, list | tuple) and len(value) == len(names):
+            return dict(zip(names, value, strict=True))
+        raise PydanticCustomError("coordinates", "must be [{names}]", {"names": ", ".join(names)})
+
+    @model_serializer
+    def as_list(self) -> list[int]:
+        return list(self.__dict__.values())
 
 
-def _step(t: Any, subject: Any, seen: Any, truth: Any, agents: tuple[str, ...]) -> dict[str, Any]:
-    """The validated step record (``truth`` None leaves the key out: an observation-only step)."""
-    seen = _per_agent(seen, agents, "seen")
-    record: dict[str, Any] = {
-        "type": "step",
-        "t": _int(t, "t", 0),
-        "subject": list(_pose(subject, "subject")),
-        "seen": {a: None if seen[a] is None else list(_pose(seen[a], f"seen[{a!r}]")) for a in agents},
-    }
-    if truth is not None:
-        record["truth"] = _truth(truth, agents)
-    return record
+class Cell(_Coordinates):
+    row: Index
+    col: Index
 
 
-def _end(t: Any, outcome: Any, info: Any) -> dict[str, Any]:
-    if outcome not in OUTCOMES:
-        raise ValueError(f"outcome must be one of {OUTCOMES}, got {outcome!r}")
-    return {"type": "end", "t": _int(t, "t", 0), "outcome": outcome, "info": dict(_mapping(info, "info"))}
+class Pose(_Coordinates):
+    row: Index
+    col: Index
+    heading: Annotated[StrictInt, Field(ge=0, lt=N_HEADINGS)]
 
 
-def _mixed_truth(first_has_truth: bool) -> str:
-    return f"every step must carry 'truth' or none may, and step 0 {'does' if first_has_truth else 'does not'}"
+class MapRef(BaseModel):
+    name: StrictStr
+    hash: StrictStr
 
 
-def _check_end_t(t: int, n_steps: int) -> None:
-    """The end's ``t`` is the last step's t, or one past it (the episode ended on the following transition)."""
-    if not max(n_steps - 1, 0) <= t <= n_steps:
-        raise ValueError(f"end 't' is {t}, expected {max(n_steps - 1, 0)} or {n_steps} after {n_steps} steps")
+class HeaderRecord(BaseModel):
+    """Line 1 (its ``type`` and ``format`` are checked first, to tell a mirl log from another file)."""
+
+    version: Annotated[StrictInt, Field(ge=1)]
+    map: MapRef
+    config: dict[str, Any]
+    seed: StrictInt | None
+    agents: Annotated[list[Name], Field(min_length=1), AfterValidator(_distinct)]
+    visible_cells: list[Cell]
+    observability: Annotated[StrictFloat, Field(allow_inf_nan=False)] | None = None  # an int is taken too
+    created: Annotated[StrictStr, AfterValidator(_iso_time)]
 
 
-def _numpy_to_json(value: Any) -> Any:
-    """Let numpy scalars and arrays in ``config`` and ``info`` serialise as plain JSON numbers and lists."""
-    if isinstance(value, (np.generic, np.ndarray)):
+class Interaction(BaseModel):
+    agents: Annotated[list[Name], Field(min_length=2), AfterValidator(_distinct)]
+    profile: list[StrictStr]
+    step: Index
+
+    @model_validator(mode="after")
+    def _agrees(self, info: ValidationInfo) -> Interaction:
+        if not set(self.agents) <= set(_agents(info)) or len(self.profile) != len(self.agents):
+            raise ValueError(
+                f"must name agents of the header {_agents(info)} and one behaviour of each, "
+                f"got agents {self.agents} and profile {self.profile}"
+            )
+        return self
+
+
+class Truth(BaseModel):
+    poses: Annotated[dict[str, Pose], BeforeValidator(_by_agent)]
+    actions: Annotated[dict[str, Action], BeforeValidator(_by_agent)]
+    executed: Annotated[dict[str, Action], BeforeValidator(_by_agent)]
+    interaction: Interaction | None  # required in a file; the writer takes a missing one as None
+
+
+class StepRecord(BaseModel):
+    """A ``step`` line, validated with ``context={"agents": <the header's agents>}``."""
+
+    t: Count
+    subject: Pose
+    seen: Annotated[dict[str, Pose | None], BeforeValidator(_by_agent)]
+    truth: Truth | None = None
+
+
+class EndRecord(BaseModel):
+    t: Count
+    outcome: Outcome
+    info: dict[str, Any]
+
+
+#: What is wrong, where pydantic's words would not do (they print 2**63 as 9223372036854776000).
+_WORDS = {
+    "model_type": "must be an object",
+    "dict_type": "must be an object",
+    "int_type": "must be an integer",
+    "string_too_short": "must not be empty",
+    "too_short": "must have at least {min_length} entries",
+    "greater_than_equal": "must be >= {ge}",
+    "less_than": "must be < {lt}",
+}
+M = TypeVar("M", bound=BaseModel)
+
+
+def _field(loc: tuple[int | str, ...], record: str) -> str:
+    """A pydantic location as ``truth.poses.patroller_0.heading`` or ``visible_cells[3].row``; () is ``record``."""
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc).lstrip(".") or record
+
+
+def _validate(model: type[M], data: Any, record: str, agents: tuple[str, ...] = ()) -> M:
+    """``data`` as a ``model``, or a ValueError ``<field> <what is wrong>, got <value>`` for its first error."""
+    try:
+        return model.model_validate(data, context={"agents": agents})
+    except ValidationError as err:
+        e = err.errors(include_url=False)[0]
+    kind, loc = e["type"], e["loc"]
+    if kind == "missing":
+        raise ValueError(f"{_field(loc[:-1], record)} lacks {loc[-1]!r}")
+    if kind == "value_error":
+        raise ValueError(f"{_field(loc, record)} {e['ctx']['error']}")
+    words = _WORDS[kind].format(**e.get("ctx", {})) if kind in _WORDS else e["msg"].replace("Input should", "must", 1)
+    raise ValueError(f"{_field(loc, record)} {words[0].lower()}{words[1:]}, got {reprlib.repr(e['input'])}")
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as numbers and lists, any mapping as an object, any other iterable as a list."""
+    if isinstance(value, np.ndarray | np.generic):
         return value.tolist()
+    if isinstance(value, Mapping):
+        return dict(value)
+    if isinstance(value, Iterable) and not isinstance(value, str | bytes):
+        return list(value)
     raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def _json(fields: dict[str, Any]) -> dict[str, Any]:
+    """A record the writer was given, made plain JSON field by field: it then validates as the line read back
+    would, and always serialises."""
+    plain: dict[str, Any] = {}
+    try:
+        for key, value in fields.items():
+            plain[key] = json.loads(json.dumps(value, allow_nan=False, default=_plain))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{key} must hold only JSON values, no NaN or infinity ({err})") from None
+    return plain
+
+
+class _Sequence:
+    """The rules between records, kept alike by writer and reader: ``t`` counts 0, 1, 2, ...; either every
+    step carries ``truth`` or none does; nothing follows the end, whose ``t`` is the last step's or one past it
+    (the episode ended on the following transition)."""
+
+    def __init__(self, agents: tuple[str, ...]) -> None:
+        self.agents, self.n_steps, self.ended = agents, 0, False
+        self.has_truth: bool | None = None
+
+    def step(self, data: Any) -> StepRecord:
+        if self.ended:
+            raise ValueError("'step' record after the end record")
+        step = _validate(StepRecord, data, "step", self.agents)
+        if step.t != self.n_steps:
+            raise ValueError(f"'t' is {step.t}, expected {self.n_steps}")
+        if self.has_truth is not None and self.has_truth != (step.truth is not None):
+            does = "does" if self.has_truth else "does not"
+            raise ValueError(f"every step must carry 'truth' or none may, and step 0 {does}")
+        self.has_truth, self.n_steps = step.truth is not None, self.n_steps + 1
+        return step
+
+    def end(self, data: Any) -> EndRecord:
+        if self.ended:
+            raise ValueError("'end' record after the end record")
+        end, first = _validate(EndRecord, data, "end"), max(self.n_steps - 1, 0)
+        if not first <= end.t <= self.n_steps:
+            raise ValueError(f"end 't' is {end.t}, expected {first} or {self.n_steps} after {self.n_steps} steps")
+        self.ended = True
+        return end
 
 
 # --- writing ---------------------------------------------------------------------------------------------
@@ -241,73 +302,54 @@ class EpisodeLogWriter:
         observability: float | None = None,
         overwrite: bool = False,
     ) -> None:
-        header = _header(
-            map_name=map_name,
-            map_hash=map_hash,
-            config=config,
-            seed=seed,
-            agents=agents,
-            visible_cells=visible_cells,
-            observability=observability,
-        )
+        fields = {
+            "version": LOG_VERSION,
+            "map": {"name": map_name, "hash": map_hash},
+            "config": config,
+            "seed": seed,
+            "agents": agents,
+            "visible_cells": visible_cells,
+            "observability": observability,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
+        header = _validate(HeaderRecord, _json(fields), "header")
         self.path = Path(path)
-        self.agents: tuple[str, ...] = tuple(header["agents"])
-        self.n_steps = 0
-        self._has_truth: bool | None = None
-        self._ended = False
-        line = self._line(header)  # serialise before creating the file: a bad config leaves nothing behind
+        self.agents: tuple[str, ...] = tuple(header.agents)
+        self._records = _Sequence(self.agents)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if not overwrite and self.path.exists():
             raise FileExistsError(f"{self.path} exists; pass overwrite=True to replace it")
         self._file = open(self.path, "wb" if overwrite else "xb")  # noqa: SIM115 - closed by close()
-        self._write(line)
+        self._write("header", {"format": LOG_FORMAT, **header.model_dump()})
 
-    @staticmethod
-    def _line(record: dict[str, Any]) -> bytes:
-        try:
-            text = json.dumps(record, ensure_ascii=False, allow_nan=False, default=_numpy_to_json)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{record['type']} record is not JSON-serialisable: {err}") from err
-        return (text + "\n").encode("utf-8")
-
-    def _write(self, line: bytes) -> None:
+    def _write(self, kind: str, fields: dict[str, Any]) -> None:
+        """One validated record as one line (its config or info was made plain JSON: it always serialises)."""
         if self._file.closed:
             raise ValueError(f"{self.path}: the writer is closed")
-        self._file.write(line)
+        self._file.write((json.dumps({"type": kind, **fields}, ensure_ascii=False) + "\n").encode("utf-8"))
         self._file.flush()
 
-    def step(
-        self,
-        t: int,
-        subject: Any,
-        seen: Mapping[str, Any],
-        truth: Mapping[str, Any] | None = None,
-    ) -> None:
+    def step(self, t: int, subject: Any, seen: Mapping[str, Any], truth: Mapping[str, Any] | None = None) -> None:
         """Record time step ``t`` (must be 0 for the first step, then +1 each call).
 
         ``subject`` and each ``seen`` value are ``[row, col, heading]`` (``seen`` value None: occluded);
         ``truth`` is ``{"poses", "actions", "executed", "interaction"}`` keyed by agent, or None for an
         observation-only log (then no step of this log may carry truth).
         """
-        if self._ended:
-            raise ValueError(f"{self.path}: step after the end record")
-        record = _step(t, subject, seen, truth, self.agents)
-        if record["t"] != self.n_steps:
-            raise ValueError(f"step t is {record['t']}, expected {self.n_steps}")
-        if self._has_truth is not None and self._has_truth != (truth is not None):
-            raise ValueError(_mixed_truth(self._has_truth))
-        self._write(self._line(record))
-        self._has_truth = truth is not None
-        self.n_steps += 1
+        if isinstance(truth, Mapping):
+            truth = {"interaction": None, **truth}
+        step = self._records.step(_json({"t": t, "subject": subject, "seen": seen, "truth": truth}))
+        self._write("step", step.model_dump(exclude={"truth"} if step.truth is None else None))
 
     def end(self, t: int, outcome: str, info: Mapping[str, Any] | None = None) -> None:
         """Write the end record: ``outcome`` is one of :data:`OUTCOMES`; ``info`` any JSON object."""
-        if self._ended:
-            raise ValueError(f"{self.path}: the end record was already written")
-        record = _end(t, outcome, {} if info is None else info)
-        _check_end_t(record["t"], self.n_steps)
-        self._write(self._line(record))
-        self._ended = True
+        end = self._records.end(_json({"t": t, "outcome": outcome, "info": {} if info is None else info}))
+        self._write("end", end.model_dump())
+
+    @property
+    def n_steps(self) -> int:
+        """The number of steps written so far."""
+        return self._records.n_steps
 
     def close(self) -> None:
         self._file.close()
@@ -405,81 +447,23 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     if not data:
         raise LogError(path, 1, "empty file, expected a header line")
     lines = data.split(b"\n")
-    torn = not data.endswith(b"\n")
-    if not torn:
-        lines.pop()
+    torn = lines.pop() or None  # the text after the last newline: a line the writer did not finish
     records: list[dict[str, Any]] = []
-    number = 0
-    try:
-        for number, raw in enumerate(lines, start=1):  # noqa: B007 - number names the line in the error
-            records.append(json.loads(raw.decode("utf-8"), parse_constant=_reject_constant))
-    except ValueError as err:  # UnicodeDecodeError and JSONDecodeError included
-        raw = lines[number - 1]
-        if torn and number == len(lines) and raw.strip():
-            if allow_truncated and number > 1:
-                return records
-            raise LogError(path, number, "truncated record (no closing newline; was the writer interrupted?)") from None
-        raise LogError(path, number, f"invalid JSON ({err})" if raw.strip() else "empty line") from None
-    for number, record in enumerate(records, start=1):
+    for number, raw in enumerate([*lines, torn] if torn else lines, start=1):
+        try:
+            record = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+        except ValueError as err:  # UnicodeDecodeError and JSONDecodeError included
+            if torn is not None and number > len(lines) and raw.strip():
+                if allow_truncated and number > 1:
+                    break
+                raise LogError(
+                    path, number, "truncated record (no closing newline; was the writer interrupted?)"
+                ) from None
+            raise LogError(path, number, f"invalid JSON ({err})" if raw.strip() else "empty line") from None
         if not isinstance(record, dict) or not isinstance(record.get("type"), str):
             raise LogError(path, number, "a record must be a JSON object with a string 'type'")
+        records.append(record)
     return records
-
-
-def _parse_header(path: Path, head: dict[str, Any], expected_map_hash: str | None) -> dict[str, Any]:
-    """The validated header (normalised as the writer writes it), or LogError for line 1."""
-    if head["type"] != "header" or head.get("format") != LOG_FORMAT:
-        found = f"format {head.get('format')!r}" if head["type"] == "header" else f"first record is {head['type']!r}"
-        raise LogError(path, 1, f"not a mirl episode log ({found})")
-    try:
-        _keys(head, ("version", "map", "config", "seed", "agents", "visible_cells", "created"), "header")
-        version = _int(head["version"], "version", 1)
-        if version > LOG_VERSION:
-            raise ValueError(f"log version {version} is newer than this mirl ({LOG_VERSION})")
-        the_map = _mapping(head["map"], "map")
-        _keys(the_map, ("name", "hash"), "map")
-        fields = {k: head[k] for k in ("config", "seed", "agents", "visible_cells", "created")}
-        header = _header(
-            map_name=the_map["name"], map_hash=the_map["hash"], observability=head.get("observability"), **fields
-        )
-    except ValueError as err:
-        raise LogError(path, 1, str(err)) from None
-    header = {**head, **header, "version": version}  # keeps keys unknown to this version; accepts older ones
-    if expected_map_hash is not None and header["map"]["hash"] != expected_map_hash:
-        raise LogError(path, 1, f"map hash {header['map']['hash']!r} differs from the expected {expected_map_hash!r}")
-    return header
-
-
-def _parse_body(
-    path: Path, records: list[dict[str, Any]], agents: tuple[str, ...]
-) -> tuple[list[dict[str, Any]], dict[str, Any] | None]:
-    """The validated steps and end record of ``records`` (which start at line 2)."""
-    steps: list[dict[str, Any]] = []
-    end: dict[str, Any] | None = None
-    number = 1
-    try:
-        for number, record in enumerate(records, start=2):  # noqa: B007 - number names the line in the error
-            if end is not None:
-                raise ValueError(f"{record['type']!r} record after the end record")
-            if record["type"] == "end":
-                _keys(record, ("t", "outcome", "info"), "end")
-                end = _end(record["t"], record["outcome"], record["info"])
-                _check_end_t(end["t"], len(steps))
-                continue
-            if record["type"] != "step":
-                raise ValueError(f"unknown record type {record['type']!r} (expected 'step' or 'end')")
-            _keys(record, ("t", "subject", "seen"), "step")
-            step = _step(record["t"], record["subject"], record["seen"], record.get("truth"), agents)
-            if step["t"] != len(steps):
-                raise ValueError(f"'t' is {step['t']}, expected {len(steps)}")
-            if "truth" in step:
-                _keys(record["truth"], ("interaction",), "truth")
-            if steps and ("truth" in steps[0]) != ("truth" in step):
-                raise ValueError(_mixed_truth("truth" in steps[0]))
-            steps.append(step)
-    except ValueError as err:
-        raise LogError(path, number, str(err)) from None
-    return steps, end
 
 
 def read_episode_log(
@@ -492,46 +476,65 @@ def read_episode_log(
     """
     path = Path(path)
     records = _parse_lines(path, allow_truncated)
-    header = _parse_header(path, records[0], expected_map_hash)
-    agents = tuple(header["agents"])
-    steps, end = _parse_body(path, records[1:], agents)
+    head, number = records[0], 1
+    if head["type"] != "header" or head.get("format") != LOG_FORMAT:
+        found = f"format {head.get('format')!r}" if head["type"] == "header" else f"first record is {head['type']!r}"
+        raise LogError(path, 1, f"not a mirl episode log ({found})")
+    steps: list[StepRecord] = []
+    end: EndRecord | None = None
+    try:
+        if isinstance(version := head.get("version"), int) and version > LOG_VERSION:  # a newer layout may differ
+            raise ValueError(f"log version {version} is newer than this mirl ({LOG_VERSION})")
+        header = _validate(HeaderRecord, head, "header")
+        if expected_map_hash is not None and header.map.hash != expected_map_hash:
+            raise ValueError(f"map hash {header.map.hash!r} differs from the expected {expected_map_hash!r}")
+        agents = tuple(header.agents)
+        sequence = _Sequence(agents)
+        for number, record in enumerate(records[1:], start=2):  # noqa: B007 - number names the line in the error
+            if record["type"] == "step":
+                steps.append(sequence.step(record))
+            elif record["type"] == "end":
+                end = sequence.end(record)
+            else:
+                raise ValueError(f"unknown record type {record['type']!r} (expected 'step' or 'end')")
+    except ValueError as err:
+        raise LogError(path, number, str(err)) from None
     n, T = len(agents), len(steps)
-    seen = [[s["seen"][a] or [-1, -1, -1] for s in steps] for a in agents]
-    has_truth = T > 0 and "truth" in steps[0]
+    unseen = [-1, -1, -1]
+    seen = [[unseen if (p := s.seen[a]) is None else p.as_list() for s in steps] for a in agents]
+    truths = [s.truth for s in steps if s.truth is not None]
     return EpisodeLog(
         path=path,
-        header=header,
+        header={**head, **header.model_dump()},  # keeps keys unknown to this version
         agents=agents,
-        map_name=header["map"]["name"],
-        map_hash=header["map"]["hash"],
-        seed=header["seed"],
-        visible_cells=_frozen(header["visible_cells"], np.int64, (-1, 2)),
-        outcome=None if end is None else end["outcome"],
-        end_info=None if end is None else end["info"],
+        map_name=header.map.name,
+        map_hash=header.map.hash,
+        seed=header.seed,
+        visible_cells=_frozen([c.as_list() for c in header.visible_cells], np.int64, (-1, 2)),
+        outcome=None if end is None else end.outcome,
+        end_info=None if end is None else end.info,
         n_steps=T,
-        subject=_frozen([s["subject"] for s in steps], np.int64, (T, 3)),
+        subject=_frozen([s.subject.as_list() for s in steps], np.int64, (T, 3)),
         seen=_frozen(seen, np.int64, (n, T, 3)),
-        **_truth_arrays([s["truth"] for s in steps] if has_truth else None, agents),
+        **_truth_arrays(truths or None, agents),  # every step carries truth, or none does
     )
 
 
-def _truth_arrays(truths: list[dict[str, Any]] | None, agents: tuple[str, ...]) -> dict[str, Any]:
+def _truth_arrays(truths: list[Truth] | None, agents: tuple[str, ...]) -> dict[str, Any]:
     """The truth fields of :class:`EpisodeLog` from the steps' validated ``truth`` objects (None: all None)."""
     keys = ("truth_poses", "truth_actions", "truth_executed", "interacting", "interaction_step")
     if truths is None:
         return dict.fromkeys((*keys, "interaction_profiles"))
     n, T = len(agents), len(truths)
-    inters = [tr["interaction"] for tr in truths]
-    member = [[i is not None and a in i["agents"] for i in inters] for a in agents]
+    inters = [tr.interaction for tr in truths]
+    steps = [[-1 if i is None or a not in i.agents else i.step for i in inters] for a in agents]
     return {
-        "truth_poses": _frozen([[tr["poses"][a] for tr in truths] for a in agents], np.int64, (n, T, 3)),
-        "truth_actions": _frozen([[tr["actions"][a] for tr in truths] for a in agents], np.int64, (n, T)),
-        "truth_executed": _frozen([[tr["executed"][a] for tr in truths] for a in agents], np.int64, (n, T)),
-        "interacting": _frozen(member, np.bool_, (n, T)),
-        "interaction_step": _frozen(
-            [[i["step"] if m else -1 for i, m in zip(inters, row, strict=True)] for row in member], np.int64, (n, T)
-        ),
-        "interaction_profiles": [None if i is None else tuple(i["profile"]) for i in inters],
+        "truth_poses": _frozen([[tr.poses[a].as_list() for tr in truths] for a in agents], np.int64, (n, T, 3)),
+        "truth_actions": _frozen([[tr.actions[a] for tr in truths] for a in agents], np.int64, (n, T)),
+        "truth_executed": _frozen([[tr.executed[a] for tr in truths] for a in agents], np.int64, (n, T)),
+        "interacting": _frozen(np.array(steps) >= 0, np.bool_, (n, T)),
+        "interaction_step": _frozen(steps, np.int64, (n, T)),
+        "interaction_profiles": [None if i is None else tuple(i.profile) for i in inters],
     }
 
 

@@ -6,13 +6,15 @@ Array axes follow the names: ``T[s * A + a, s']``, ``phi[s, a, k]``, ``pi[t, s, 
 
 from mirl_learn.features import policy_feature_expectations, trajectory_feature_counts
 from mirl_learn.games import NormalFormGame, corridor_game, pure_nash_equilibria
+from mirl_learn.learned import Learned
 from mirl_learn.maxent import IRLResult, maxent_irl
 from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.methods import Learned, Method, available_methods, get_method, register_method
+from mirl_learn.methods import available_methods, get_method, register_method
 from mirl_learn.metrics import behaviour_accuracy, near_optimal_agreement, policy_agreement
-from mirl_learn.mirl import MultiIRLResult, mirl_interaction, mirl_star
+from mirl_learn.mirl import mirl_interaction, mirl_star
 from mirl_learn.observations import Observations, from_log, from_sightings
 from mirl_learn.planner import Plan, plan, watch_from_poses
+from mirl_learn.planning import PlanningPolicy
 from mirl_learn.projection import occupancy, simulate
 from mirl_learn.solvers import (
     greedy_policy,
@@ -22,16 +24,20 @@ from mirl_learn.solvers import (
     state_visitation,
     value_iteration,
 )
+from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
 from mirl_learn.trial import TrialResult, run_trial
 
 __all__ = [
     "IRLResult",
     "Learned",
-    "Method",
-    "MultiIRLResult",
     "NormalFormGame",
     "Observations",
     "Plan",
+    "PlanningPolicy",
+    "Report",
+    "SubjectPolicy",
+    "SubjectSettings",
+    "SubjectView",
     "TabularMDP",
     "TrialResult",
     "available_methods",

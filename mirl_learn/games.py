@@ -3,8 +3,11 @@
 When two patrollers meet head-on in a corridor they play the small game of the paper's
 Table 1 (Bogert & Doshi 2014) and follow one of its pure Nash equilibria. The learner L
 needs only *pure* profiles: every interaction behaviour the paper considers is a pure
-profile, and "if the interaction is observed, robot L constructs an example game whose
-sole equilibrium is the observed one" (:func:`observed_equilibrium_game`).
+profile. The paper has L, when it saw an interaction, "construct an example game whose sole
+equilibrium is the observed one"; the learners skip that detour and take the observed
+profile itself as the only candidate (:func:`mirl_learn.mirl.candidate_equilibria`).
+:func:`observed_equilibrium_game` builds such a game for readers who want it; no learner
+calls it.
 
 A game with ``N`` players, player ``p`` having ``n_p`` strategies, is held as one array
 ``payoffs[player, a_0, ..., a_{N-1}]`` of shape ``(N, n_0, ..., n_{N-1})``: the payoff

@@ -1,20 +1,19 @@
-"""How well a learned policy matches the truth."""
+"""How well a learned policy matches the truth, and how often trials succeed."""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
-from mirl_env.interaction import MACROS
-
 if TYPE_CHECKING:
     from mirl_env.world import WorldModel
-    from mirl_learn.methods import Learned
+    from mirl_learn.learned import Learned
 
-__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement", "wilson"]
+__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement", "summarise", "wilson"]
 
 
 def _select(n: int, states: npt.ArrayLike | None, weights: npt.ArrayLike | None) -> npt.NDArray[np.float64]:
@@ -81,8 +80,10 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     N = true_pi.shape[0]
     partners = model.interaction.partners.tocoo()
     p, q = partners.row, partners.col
+    rule = model.interaction
+    first = rule.macro_table[:, 0]  # each strategy's first action, under the world's macros
     true_eq = tuple(model.config.interaction.equilibrium)
-    true_first = [int(MACROS[s][0]) for s in true_eq]
+    true_first = [int(first[rule.strategy_index(s)]) for s in true_eq]
     learned_eq = learned.equilibrium if learned.interactions else None
     agree = np.zeros(N)
     total = np.zeros(N)
@@ -92,7 +93,7 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     if N >= 2 and model.config.interaction.enabled and len(p):
         for role, poses in ((0, p), (1, q)):
             if learned_eq is not None:
-                hits = np.full(len(poses), int(MACROS[learned_eq[role]][0]) == true_first[role])
+                hits = np.full(len(poses), int(first[rule.strategy_index(learned_eq[role])]) == true_first[role])
             else:
                 hits = pi[role][poses] == true_first[role]
             agree[role] += float(hits.sum())
@@ -119,3 +120,16 @@ def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float,
     lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends (no rounding residue)
     hi = 1.0 if successes == n else min(1.0, centre + half)
     return lo, hi
+
+
+def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Success, detection and timeout rates of trial rows (each with an ``outcome`` and
+    ``steps``), each with its 95% Wilson interval, and the mean episode length."""
+    n = len(rows)
+    out: dict[str, Any] = {"n": n}
+    for key, outcome in (("success", "goal"), ("detected", "detected"), ("timeout", "timeout")):
+        k = sum(r["outcome"] == outcome for r in rows)
+        lo, hi = wilson(k, n)
+        out |= {f"{key}": k, f"{key}_rate": k / n if n else 0.0, f"{key}_ci": [lo, hi]}
+    out["mean_steps"] = float(np.mean([float(r["steps"]) for r in rows])) if n else 0.0
+    return out

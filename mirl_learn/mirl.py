@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -54,53 +53,16 @@ from scipy.special import logsumexp
 
 from mirl_env.world import WorldModel
 from mirl_learn.games import corridor_game, pure_nash_equilibria
+from mirl_learn.learned import Learned
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
 from mirl_learn.observations import Observations, identifiable_actions
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
-__all__ = ["MultiIRLResult", "candidate_equilibria", "mirl_interaction", "mirl_star", "most_weighted"]
+__all__ = ["candidate_equilibria", "mirl_interaction", "mirl_star"]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class MultiIRLResult:
-    """Learned patrollers.
-
-    Attributes:
-        weights: ``theta[n, k]``, (N, K), unit norm per patroller.
-        policies: ``pi[n, p]``, (N, P): each patroller's optimal policy for its learned reward.
-        equilibria: candidate profiles (first patroller's strategy first).
-        equilibrium_weights: (E,), summing to one (mIRL* models no interaction: empty).
-        objective: the final value of the objective.
-        evaluations: objective evaluations.
-        seconds: wall time.
-        method: "mirl" or "mirl-interaction".
-    """
-
-    weights: FloatArray
-    policies: npt.NDArray[np.int64]
-    equilibria: list[tuple[str, str]]
-    equilibrium_weights: FloatArray
-    objective: float
-    evaluations: int
-    seconds: float
-    method: str
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def equilibrium(self) -> tuple[str, str] | None:
-        """The most weighted candidate equilibrium, or None."""
-        return most_weighted(self.equilibria, self.equilibrium_weights)
-
-
-def most_weighted(equilibria: Sequence[tuple[str, str]], weights: npt.ArrayLike) -> tuple[str, str] | None:
-    """The candidate with the largest weight (None without candidates)."""
-    if not len(equilibria):
-        return None
-    return equilibria[int(np.argmax(np.asarray(weights)))]
 
 
 def candidate_equilibria(obs: Observations) -> list[tuple[str, str]]:
@@ -193,9 +155,7 @@ def _initial_weights(model: WorldModel, p: _Patroller, use_maxent: bool) -> Floa
     return _unit_or(maxent_irl(p.mdp, model.phi, p.pairs).weights, prior)
 
 
-def mirl_star(
-    model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent"
-) -> MultiIRLResult:
+def mirl_star(model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent") -> Learned:
     """mIRL*: each patroller on its own, with exact visitation and no interaction model."""
     t0 = time.perf_counter()
     weights, policies, total, evals, notes = [], [], 0.0, 0, []
@@ -223,9 +183,10 @@ def mirl_star(
             evals += int(res.nfev)
         weights.append(w)
         policies.append(p.solve(w)[0])
-    return MultiIRLResult(
-        weights=np.array(weights),
+    return Learned(
         policies=np.array(policies),
+        interactions=False,
+        weights=np.array(weights),
         equilibria=[],
         equilibrium_weights=np.zeros(0),
         objective=total,
@@ -245,7 +206,7 @@ def mirl_interaction(
     seed: int = 0,
     init: str = "maxent",
     candidates: Sequence[tuple[str, str]] | None = None,
-) -> MultiIRLResult:
+) -> Learned:
     """mIRL*+Interaction: all patrollers jointly, projections overlaid with candidate equilibria.
 
     ``seed`` fixes the projections' random numbers, so that the objective Nelder-Mead sees
@@ -264,7 +225,6 @@ def mirl_interaction(
     steps = max(obs.n_steps - begin, 0)
     phi = model.phi
     norm = max(obs.n_steps, 1)
-    state: dict[str, FloatArray] = {}
 
     def projected(pis: npt.NDArray[np.int64]) -> tuple[tuple[FloatArray, FloatArray], npt.NDArray[np.bool_]]:
         """Per candidate and patroller: expected seen features (E, N, K) and visitation (E, N, P)."""
@@ -334,22 +294,23 @@ def mirl_interaction(
             total += float(np.sqrt(solved[n][1][0] ** 2 + diff @ diff))
         return total, omega, pis
 
-    def f(x: FloatArray) -> float:
-        value, omega, _ = evaluate(x)
-        state["omega"] = omega
-        return value
-
     x0 = np.concatenate([_initial_weights(model, p, init == "maxent") for p in pats])
-    res = minimize(f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3})
+    res = minimize(
+        lambda x: evaluate(x)[0],
+        x0,
+        method="Nelder-Mead",
+        options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3},
+    )
     x = np.asarray(res.x)
     value, omega, pis = evaluate(x)
     weights = np.array([_unit(x[n * K : (n + 1) * K]) for n in range(N)])
     notes = [
         f"{model.agents[n]} was never seen: it keeps the prior weights" for n, p in enumerate(pats) if p.first is None
     ]
-    return MultiIRLResult(
-        weights=weights,
+    return Learned(
         policies=pis,
+        interactions=True,
+        weights=weights,
         equilibria=cands,
         equilibrium_weights=omega,
         objective=value,

@@ -46,8 +46,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from mirl_env.constants import N_HEADINGS, Action
+from mirl_env.constants import Action
 from mirl_env.model import Motion
+from mirl_learn.paths import path_poses, shortest_path_policy, walk
 
 __all__ = ["Plan", "SubjectModel", "WatchModel", "plan", "watch_from_poses"]
 
@@ -157,19 +158,9 @@ class Plan:
             t0 = 0 if self.go_time is None else self.go_time
         if not 0 <= t0 <= T:
             raise ValueError(f"t0 must be in [0, T] = [0, {T}] for policy of shape {self.policy.shape}, got {t0}")
-        nxt = self.motion.next_pose
-        cells = self.motion.cells
-        s = self.start_pose
-        r, c = cells[s // N_HEADINGS]
-        out = [(int(t0), int(r), int(c))]
-        for t in range(t0, T):
-            s = int(nxt[s, self.policy[t, s]])
-            cell = s // N_HEADINGS
-            r, c = cells[cell]
-            out.append((t + 1, int(r), int(c)))
-            if cell in self.goal_cells:
-                break
-        return out
+        rc = self.motion.pose_rc  # (Ps, 3): row, col, heading
+        poses = walk(self.motion, self.policy, self.start_pose, self.goal_cells, t0=t0)
+        return [(t0 + k, int(rc[s, 0]), int(rc[s, 1])) for k, s in enumerate(poses)]
 
 
 def _validate_watch(watch: npt.ArrayLike, n_cells: int) -> FloatArray:
@@ -263,7 +254,7 @@ def plan(
     if any(not 0 <= c < n_cells for c in goals):
         raise ValueError(f"goal_cells must be subject cell ids in [0, {n_cells}), got {sorted(goals)}")
 
-    pose_cell = np.arange(Ps) // N_HEADINGS  # cell of each pose
+    pose_cell = motion.pose_cell  # cell of each pose
     is_goal = np.zeros(n_cells, dtype=bool)
     is_goal[list(goals)] = True
     goal_pose = is_goal[pose_cell]  # (Ps,)
@@ -384,8 +375,6 @@ def plan_routes(
         weights: ``w[b]``, (B,).
         window: latest start time index.
     """
-    from mirl_learn.paths import path_poses, shortest_path_policy
-
     roll = np.asarray(poses, dtype=np.int64)
     w = np.asarray(weights, dtype=np.float64)
     B, T1, N = roll.shape
@@ -398,7 +387,7 @@ def plan_routes(
         policy = shortest_path_policy(model, frozenset({goal}))
         route = path_poses(model, policy, start)
         routes.append((policy, route))
-        cells = np.array([p >> 2 for p in route[1:]], dtype=np.int64)  # L's cell at steps 1..L
+        cells = model.subject.pose_cell[route[1:]]  # L's cell at steps 1..L
         L = len(cells)
         taus = np.arange(window + 1)
         times = taus[:, None] + np.arange(1, L + 1)[None, :]  # (W+1, L)

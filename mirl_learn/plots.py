@@ -23,8 +23,9 @@ import numpy as np
 from scipy import stats
 
 from mirl_env.files import atomic_open
+from mirl_learn.errors import MissingDependencyError, UsageError
 from mirl_learn.metrics import wilson
-from mirl_learn.sweep import read_results
+from mirl_learn.results import read_results
 
 __all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
 
@@ -128,11 +129,11 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise RuntimeError('mirl plot needs matplotlib: pip install "mirl[plot]"') from None
+        raise MissingDependencyError('mirl plot needs matplotlib: pip install "mirl[plot]"') from None
     directory = Path(directory)
     rows = _ok(read_results(directory))
     if not rows:
-        raise ValueError(f"{directory / 'results.csv'} has no successful trials to plot")
+        raise UsageError(f"{directory / 'results.csv'} has no successful trials to plot")
     written: list[Path] = []
     configs = sorted({r["config"] for r in rows})
     for config in configs:

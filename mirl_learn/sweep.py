@@ -15,65 +15,70 @@ A sweep spec (YAML) names the factors and how many runs each point gets::
 Every trial has a key (its factors and run number) and a seed derived from the root seed
 and the key *without the method* (nor the episode limit), so all methods and limits meet
 the same episodes (paired comparisons) and any subset reruns identically anywhere. Results stream
-into ``DIR/results.csv``, one row a trial, each row one write of a whole line from a
-single writer, so a crash leaves no torn row (a torn tail, if the machine itself died, is
-cut off on resume). Rerunning the same command runs only the trials not in the table;
-a trial that fails is recorded with its error and the sweep goes on.
+into ``DIR/results.csv`` (:mod:`mirl_learn.results`), one row a trial, each row one write of
+a whole line from a single writer, so a crash leaves no torn row (a torn tail, if the machine
+itself died, is cut off on resume). Rerunning the same command runs only the trials not in the table;
+a trial that fails is recorded with its error and the sweep goes on. The table has a
+learned-accuracy column per patroller of the spec's configs (:func:`spec_columns`).
+
+:func:`run_one` is the one trial runner: sweeps use it, and so does any other batch of
+trials (:func:`seeded_trials`, :func:`run_trials`; e.g. the RL comparison).
 """
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import itertools
-import os
 import time
 import traceback
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from mirl_env.config import ConfigError
 from mirl_env.files import atomic_open
+from mirl_env.world import resolve_config
+from mirl_learn.errors import MissingDependencyError, SpecError
+from mirl_learn.methods import available_methods
+from mirl_learn.results import RowWriter, completed_ids, read_results, result_columns
+from mirl_learn.seeds import spec_seed
+from mirl_learn.trial import run_trial
 
-__all__ = ["COLUMNS", "SweepSpec", "Trial", "load_spec", "read_results", "run_sweep", "trials"]
-
-COLUMNS = [
-    "trial_id",
-    "config",
-    "method",
-    "observability",
-    "observe_steps",
-    "max_steps",
-    "run",
-    "seed",
-    "outcome",
-    "success",
-    "detected",
-    "timed_out",
-    "steps",
-    "go_time",
-    "lba_joint",
-    "lba_patroller_0",
-    "lba_patroller_1",
-    "equilibrium",
-    "prediction_1",
-    "prediction_10",
-    "learn_s",
-    "plan_s",
-    "total_s",
-    "error",
+__all__ = [
+    "SpecError",
+    "SweepSpec",
+    "Trial",
+    "load_spec",
+    "read_results",
+    "result_columns",
+    "run_one",
+    "run_sweep",
+    "run_trials",
+    "seeded_trials",
+    "spec_columns",
+    "trials",
 ]
 
 
-class SpecError(ValueError):
-    """A malformed sweep spec; the message names the file and the field."""
+def spec_columns(spec: SweepSpec) -> list[str]:
+    """:func:`result_columns` of every agent of the spec's configs, in order of appearance (a
+    config that does not load adds none: its trials are recorded as errors)."""
+    agents: dict[str, None] = {}
+    for name in spec.factors.config:
+        agents |= dict.fromkeys(_agents_of(name))
+    return result_columns(list(agents))
+
+
+def _agents_of(config: str) -> tuple[str, ...]:
+    try:
+        return resolve_config(config=config).agent_names
+    except (ConfigError, OSError):
+        return ()
 
 
 class Factors(BaseModel):
@@ -124,8 +129,6 @@ class SweepSpec(BaseModel):
     @field_validator("factors")
     @classmethod
     def _methods(cls, v: Factors) -> Factors:
-        from mirl_learn.methods import available_methods
-
         unknown = [m for m in v.method if m not in available_methods()]
         if unknown:
             raise ValueError(f"unknown methods {unknown}; available: {available_methods()}")
@@ -167,12 +170,6 @@ class Trial:
     max_steps: int | None = None
 
 
-def _episode_seed(root: int, key: str) -> int:
-    digest = hashlib.sha256(key.encode()).digest()
-    words = [int.from_bytes(digest[i : i + 4], "little") for i in range(0, 16, 4)]
-    return int(np.random.SeedSequence(entropy=root, spawn_key=words).generate_state(1)[0])
-
-
 def trials(spec: SweepSpec) -> list[Trial]:
     """Every trial of the spec, in a fixed order. Seeds depend on the point and run, not
     the method nor the episode limit: all methods and limits face the same episodes."""
@@ -185,13 +182,35 @@ def trials(spec: SweepSpec) -> list[Trial]:
         key = f"{episode}|{method}" if limit is None else f"{episode}|{method}|max_steps={limit}"
         tid = hashlib.sha1(key.encode()).hexdigest()[:16]
         options = tuple(sorted(spec.method_options.get(method, {}).items()))
-        seed = _episode_seed(spec.root_seed, episode)
+        seed = spec_seed(spec.root_seed, episode)
         out.append(Trial(tid, config, method, obs, steps, run, seed, options, limit))
     return out
 
 
+def seeded_trials(
+    config: str,
+    method: str,
+    seeds: Iterable[int],
+    *,
+    observability: float | None,
+    observe_steps: int,
+    method_options: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+) -> list[Trial]:
+    """Trials of one method on given episode seeds rather than a spec's derived ones (e.g. the
+    RL comparison's seeds 0..N-1: the same seed, the same episode, for every method)."""
+    options = tuple(sorted((method_options or {}).items()))
+    out = []
+    for run, seed in enumerate(seeds):
+        key = f"{config}|{observability}|{observe_steps}|seed={seed}|{method}|{options}|max_steps={max_steps}"
+        tid = hashlib.sha1(key.encode()).hexdigest()[:16]
+        out.append(Trial(tid, config, method, observability, observe_steps, run, int(seed), options, max_steps))
+    return out
+
+
 def run_one(trial: Trial) -> dict[str, Any]:
-    """Run one trial and return its result row (errors are caught and recorded)."""
+    """Run one trial and return its result row (errors are caught and recorded), with the
+    columns of :func:`result_columns` for the trial's agents."""
     row: dict[str, Any] = {
         "trial_id": trial.trial_id,
         "config": trial.config,
@@ -202,9 +221,8 @@ def run_one(trial: Trial) -> dict[str, Any]:
         "run": trial.run,
         "seed": trial.seed,
     }
+    agents: tuple[str, ...] = ()
     try:
-        from mirl_learn.trial import run_trial
-
         r = run_trial(
             trial.config,
             trial.method,
@@ -214,7 +232,7 @@ def run_one(trial: Trial) -> dict[str, Any]:
             max_steps=trial.max_steps,
             method_options=dict(trial.method_options),
         )
-        lba = r.lba or {}
+        agents = r.agents
         pred = r.prediction or []
         row |= {
             "max_steps": r.max_steps,
@@ -224,9 +242,7 @@ def run_one(trial: Trial) -> dict[str, Any]:
             "timed_out": int(r.timed_out),
             "steps": r.steps,
             "go_time": "" if r.go_time is None else r.go_time,
-            "lba_joint": lba.get("joint", ""),
-            "lba_patroller_0": lba.get("patroller_0", ""),
-            "lba_patroller_1": lba.get("patroller_1", ""),
+            **{f"lba_{k}": v for k, v in (r.lba or {}).items()},
             "equilibrium": "" if r.equilibrium is None else "/".join(r.equilibrium),
             "prediction_1": pred[1] if len(pred) > 1 else "",
             "prediction_10": pred[10] if len(pred) > 10 else "",
@@ -238,61 +254,7 @@ def run_one(trial: Trial) -> dict[str, Any]:
     except Exception as exc:  # a failing trial is recorded, not fatal
         tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
         row |= {"outcome": "error", "error": tb[:500]}
-    return {c: row.get(c, "") for c in COLUMNS}
-
-
-def _completed_ids(path: Path) -> set[str]:
-    """Trial ids already in the table; cuts a torn last line (no newline) off first."""
-    if not path.exists():
-        return set()
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        cut = data.rfind(b"\n") + 1
-        with open(path, "r+b") as fh:
-            fh.truncate(cut)
-        data = data[:cut]
-    reader = csv.DictReader(io.StringIO(data.decode("utf-8")))
-    if reader.fieldnames is not None and list(reader.fieldnames) != COLUMNS:
-        raise ValueError(
-            f"{path} has other columns than this version of mirl writes "
-            f"(missing {[c for c in COLUMNS if c not in reader.fieldnames]}, "
-            f"unknown {[c for c in reader.fieldnames if c not in COLUMNS]}); "
-            "rows would not line up: sweep into a new --out directory"
-        )
-    return {r["trial_id"] for r in reader if r.get("trial_id")}
-
-
-def read_results(directory: str | Path) -> list[dict[str, str]]:
-    """The rows of ``DIR/results.csv`` (complete lines only)."""
-    path = Path(directory) / "results.csv"
-    text = path.read_text(encoding="utf-8")
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    return list(csv.DictReader(io.StringIO(text)))
-
-
-class _Writer:
-    """Appends whole rows: one write of one line each, flushed and synced."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        new = not path.exists() or path.stat().st_size == 0
-        self.fh = open(path, "a", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
-        if new:
-            self._line(COLUMNS)
-
-    def _line(self, values: Iterable[Any]) -> None:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(list(values))
-        self.fh.write(buf.getvalue())
-        self.fh.flush()
-        os.fsync(self.fh.fileno())
-
-    def row(self, row: dict[str, Any]) -> None:
-        self._line(row[c] for c in COLUMNS)
-
-    def close(self) -> None:
-        self.fh.close()
+    return {c: row.get(c, "") for c in result_columns(agents)}
 
 
 def _local(todo: list[Trial], workers: int) -> Iterator[dict[str, Any]]:
@@ -318,7 +280,7 @@ def _ray(todo: list[Trial], workers: int, address: str | None) -> Iterator[dict[
     try:
         import ray
     except ImportError:
-        raise RuntimeError('the ray backend needs Ray: pip install "mirl[ray]"') from None
+        raise MissingDependencyError('the ray backend needs Ray: pip install "mirl[ray]"') from None
     if not ray.is_initialized():
         if address:
             ray.init(address=address, log_to_driver=False)
@@ -332,6 +294,22 @@ def _ray(todo: list[Trial], workers: int, address: str | None) -> Iterator[dict[
             yield ray.get(ref)
 
 
+def _check_backend(backend: str, workers: int) -> None:
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+
+
+def run_trials(
+    todo: Sequence[Trial], *, backend: str = "local", workers: int = 1, address: str | None = None
+) -> Iterator[dict[str, Any]]:
+    """The result row of every trial (:func:`run_one`), as each finishes, on a local process pool
+    (``workers`` processes; 1: in this process) or a Ray cluster (``address``; default a local Ray)."""
+    _check_backend(backend, workers)
+    return _local(list(todo), workers) if backend == "local" else _ray(list(todo), workers, address)
+
+
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -343,22 +321,20 @@ def run_sweep(
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, int]:
     """Run the trials of ``spec`` not yet in ``out/results.csv``. Returns counts."""
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
+    _check_backend(backend, workers)
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "results.csv"
-    done = _completed_ids(path)
+    columns = spec_columns(spec)
+    done = completed_ids(path, columns)
     with atomic_open(directory / "spec.yaml") as fh:
         fh.write(yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False).encode())
     everything = trials(spec)
     todo = [t for t in everything if t.trial_id not in done]
-    writer = _Writer(path)
+    writer = RowWriter(path, columns)
     failed = 0
     start = time.perf_counter()
-    rows = _local(todo, workers) if backend == "local" else _ray(todo, workers, address)
+    rows = run_trials(todo, backend=backend, workers=workers, address=address)
     from tqdm import tqdm
 
     bar = tqdm(

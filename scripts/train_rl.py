@@ -1,12 +1,13 @@
 #!/usr/bin/env python
-"""Train and compare the RL baselines (thin: the work is in mirl_learn.rl).
+"""Train and compare the RL baselines (thin: the work is in mirl_learn.rl and mirl_learn.sweep).
 
     scripts/train_rl.py train --algo ppo --timesteps 200000 --observability 0.3 --out runs/rl/ppo
         the same as `mirl train-rl ...` (same options)
     scripts/train_rl.py compare --methods mirl-interaction known-policy random --seeds 100 \\
         --observability 0.3 --model runs/rl/ppo --out docs/results/rl-baselines-trials.csv
-        run_trial for each method (and `rl` with each --model) on the same seeds; writes
-        every trial as CSV and a summary with 95% Wilson intervals as JSON beside it
+        each method (and `rl` with each --model) on episode seeds 0..N-1, through the sweep's
+        trial runner (mirl_learn.rl.trial_outcomes); writes every trial's sweep row (plus its
+        model) as CSV and a summary with 95% Wilson intervals as JSON beside it
     scripts/train_rl.py evaluate runs/rl/ppo --episodes 200 --seed 1
         evaluate_rl (evaluate_policy plus our outcome rates) as one JSON object
 """

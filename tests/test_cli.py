@@ -34,7 +34,7 @@ def demo_json(capsys: pytest.CaptureFixture[str], out: Path, *extra: str) -> dic
 
 
 def assert_user_error(code: int, err: str) -> None:
-    assert code != 0
+    assert code == 2
     assert err.strip()
     assert "Traceback" not in err
 
@@ -298,6 +298,81 @@ def test_config_with_relative_map_path_works(
     log = read_episode_log(path)
     assert log.map_hash == HALLWAY.hash
     assert log.n_steps == 5
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["penetrate", "--method", "mirl", "--model", "runs/x", "--observe-steps", "5"], "has no options ['model']"),
+        (["penetrate", "--method", "rl", "--observe-steps", "5"], "needs the option model=DIR"),
+        (["penetrate", "--method", "rl", "--model", "MISSING"], "is MISSING a directory written by `mirl train-rl`?"),
+        (["fit", "MISSING"], "No such file"),
+        (["fit", "DIR"], "Is a directory"),
+        (["plot", "MISSING"], "No such file"),
+        (["plot", "EMPTY"], "has no successful trials"),
+        (["sweep", "MISSING", "--out", "OUT"], "no such sweep spec"),
+        (["record", "--out", "FILE", "--episodes", "1"], "File exists"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "results.csv").write_text("trial_id,outcome,error\n")
+    (tmp_path / "file").write_text("not a directory\n")
+    paths = {
+        "MISSING": tmp_path / "missing",
+        "DIR": tmp_path / "dir",
+        "EMPTY": tmp_path / "empty",
+        "FILE": tmp_path / "file",
+        "OUT": tmp_path / "o",
+    }
+    argv = [str(paths[a]) if a in paths else a for a in argv]
+    needle = needle.replace("MISSING", str(paths["MISSING"]))
+    if argv[0] == "penetrate":
+        argv += ["--out", str(tmp_path / "p"), "--no-gif"]
+    code, stdout, err = run(capsys, *argv)
+    assert code == 2
+    assert err.startswith(f"mirl {argv[0]}: error: ")
+    assert err.count("\n") == 1, err  # one line
+    assert needle in err
+    assert "Traceback" not in err
+    assert not stdout.strip()
+
+
+def test_an_internal_error_raises_with_its_traceback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A bug is not a user error: even a ValueError or RuntimeError raises, it is not printed as one line."""
+    import mirl_learn.cli.commands as commands
+
+    for exc in (ValueError("a bug in the world"), RuntimeError("another bug"), KeyError("a missing key")):
+
+        def broken(*args: object, exc: Exception = exc, **kwargs: object) -> None:
+            raise exc
+
+        monkeypatch.setattr(commands, "run_episode", broken)
+        with pytest.raises(type(exc), match=str(exc).strip("'")):
+            main(["demo", "--out", str(tmp_path / "o"), "--no-gif"])
+        assert "error:" not in capsys.readouterr().err
+
+
+def test_an_internal_error_shows_a_traceback_from_the_command_line(tmp_path: Path) -> None:
+    code = (
+        "import sys\n"
+        "import mirl_learn.cli.commands as commands\n"
+        "def broken(*args, **kwargs):\n"
+        "    raise ValueError('a bug, not a user error')\n"
+        "commands.run_episode = broken\n"
+        "from mirl_learn.cli import main\n"
+        f"sys.exit(main(['demo', '--out', {str(tmp_path / 'o')!r}, '--no-gif']))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 1
+    assert "Traceback (most recent call last)" in proc.stderr
+    assert "ValueError: a bug, not a user error" in proc.stderr
+    assert "error: a bug" not in proc.stderr
 
 
 # --- the installed console script -------------------------------------------------------------------------

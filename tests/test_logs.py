@@ -174,7 +174,7 @@ def test_bad_heading_is_refused_by_reader_and_writer(tmp_path: Path) -> None:
     path = tmp_path / "ep.jsonl"
     write_log(path, n_steps=5)
     edit_line(path, 3, lambda r: r.update(subject=[1, 1, 4]))
-    with pytest.raises(LogError, match=r"line 3: subject heading must be in 0\.\.3, got 4"):
+    with pytest.raises(LogError, match=r"line 3: subject\.heading must be < 4, got 4"):
         read_episode_log(path)
 
     with EpisodeLogWriter(tmp_path / "w.jsonl", **header_kwargs()) as writer:
@@ -183,6 +183,69 @@ def test_bad_heading_is_refused_by_reader_and_writer(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match=r"\[row, col, heading\]"):
             writer.step(0, [1, 1], {"patroller_0": None, "patroller_1": None})
         assert writer.n_steps == 0
+
+
+@pytest.mark.parametrize(
+    ("number", "change", "message"),
+    [
+        (3, lambda r: r.update(subject=[1e30, 1, 1]), r"line 3: subject\.row must be an integer, got 1e\+30"),
+        (3, lambda r: r.update(subject=[10**30, 1, 1]), r"line 3: subject\.row must be < 9223372036854775808"),
+        (2, lambda r: r["seen"].update(patroller_0=[1, -1, 0]), r"line 2: seen\.patroller_0\.col must be >= 0, got -1"),
+        (
+            4,
+            lambda r: r["truth"]["poses"].update(patroller_1=[1, 2]),
+            r"line 4: truth\.poses\.patroller_1 must be \[row, col",
+        ),
+        (
+            5,
+            lambda r: r["truth"]["actions"].update(patroller_0=True),
+            r"line 5: truth\.actions\.patroller_0 must be an integer",
+        ),
+        (
+            5,
+            lambda r: r["truth"].update(interaction={"agents": ["patroller_0"], "profile": ["go"], "step": 0}),
+            r"line 5: truth\.interaction\.agents must have at least 2 entries",
+        ),
+        (
+            5,
+            lambda r: r["truth"].update(interaction={"agents": list(AGENTS), "profile": ["go"], "step": 10**30}),
+            r"line 5: truth\.interaction\.step must be < ",
+        ),
+        (
+            5,
+            lambda r: r["truth"].update(
+                interaction={"agents": ["patroller_0", "x"], "profile": ["go", "go"], "step": 0}
+            ),
+            r"line 5: truth\.interaction must name agents of the header",
+        ),
+        (5, lambda r: r["truth"].pop("interaction"), r"line 5: truth lacks 'interaction'"),
+        (1, lambda r: r.update(visible_cells=[[1, 2], [3, 10**30]]), r"line 1: visible_cells\[1\]\.col must be < "),
+        (1, lambda r: r.update(agents={"patroller_0": 0, "patroller_1": 1}), r"line 1: agents must be a valid list"),
+        (1, lambda r: r.update(created=None), r"line 1: created must be a valid string, got None"),
+        (1, lambda r: r.pop("seed"), r"line 1: header lacks 'seed'"),
+        (6, lambda r: r.update(outcome="won"), r"line 6: outcome must be 'goal', 'detected', 'timeout' or 'stopped'"),
+    ],
+)
+def test_bad_values_name_the_line_and_field(
+    tmp_path: Path, number: int, change: Callable[[dict[str, Any]], None], message: str
+) -> None:
+    path = tmp_path / "ep.jsonl"
+    write_log(path, n_steps=4)  # lines: header, steps t=0..3 on lines 2..5 (t=3 interacts), end on 6
+    edit_line(path, number, change)
+    with pytest.raises(LogError, match=message) as info:
+        read_episode_log(path)
+    assert info.value.line == number
+
+
+def test_numbers_beyond_float_range_are_refused_where_typed(tmp_path: Path) -> None:
+    path = tmp_path / "ep.jsonl"
+    write_log(path, n_steps=2)
+    path.write_text(path.read_text().replace('"observability": 0.3', '"observability": 1e400', 1))
+    with pytest.raises(LogError, match=r"line 1: observability must be a finite number, got inf"):
+        read_episode_log(path)
+    with pytest.raises(ValueError, match=r"config must hold only JSON values, no NaN"):
+        EpisodeLogWriter(tmp_path / "w.jsonl", **header_kwargs(config={"p": float("nan")}))
+    assert not (tmp_path / "w.jsonl").exists()
 
 
 def test_unknown_agent_is_refused_by_reader_and_writer(tmp_path: Path) -> None:

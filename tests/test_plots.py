@@ -9,7 +9,9 @@ import pytest
 from PIL import Image
 
 from mirl_learn.plots import draw_figures, paired_accuracy_test, wilson
-from mirl_learn.sweep import COLUMNS
+from mirl_learn.sweep import result_columns
+
+COLUMNS = result_columns(["patroller_0", "patroller_1"])
 
 
 def _fixture(tmp_path, n_runs=6):

@@ -1,4 +1,7 @@
-"""Tests of the RL baselines (mirl_learn.rl), the `rl` method in trials and `mirl train-rl`."""
+"""Tests of the RL baselines (mirl_learn.rl), the `rl` method in trials and `mirl train-rl`.
+
+The tests that train agents (the ``trained`` fixture and a few more) are ``expensive``; those
+that need stable-baselines3 skip without it (the optional ``rl`` extra)."""
 
 from __future__ import annotations
 
@@ -13,12 +16,12 @@ import pytest
 import mirl_env  # noqa: F401  (registers the ids)
 from mirl_env.maps import load_map
 from mirl_learn.cli import main
+from mirl_learn.errors import RLDependencyError, UsageError
 from mirl_learn.methods import get_method
-from mirl_learn.rl import ALGOS, evaluate_rl, load_rl, read_env_json, summarise, train_rl, wilson
+from mirl_learn.rl import ALGOS, evaluate_rl, load_rl, read_env_json, summarise, train_rl, trial_outcomes, wilson
+from mirl_learn.seeds import trial_seeds
+from mirl_learn.subject import SubjectView
 from mirl_learn.trial import run_trial
-
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("sb3_contrib")
 
 HALLWAY = "mirl/Penetrate-Hallway-v0"
 OFFICE = "mirl/Penetrate-Office-v0"
@@ -27,7 +30,14 @@ STEPS = 2048  # a few thousand steps: one PPO rollout, ~2000 DQN updates
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def sb3() -> None:
+    """Skip without the rl extra."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("sb3_contrib")
+
+
+@pytest.fixture(scope="module")
+def trained(sb3: None, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One tiny model per algorithm, hallway at observability 0.3 (maskable-ppo on 2 subprocess envs)."""
     root = tmp_path_factory.mktemp("rl")
     out: dict[str, Path] = {}
@@ -40,6 +50,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 # --- training, saving, loading -----------------------------------------------------------------------------
 
 
+@pytest.mark.expensive
 @pytest.mark.parametrize("algo", ALGOS)
 def test_training_writes_model_env_json_and_tensorboard(trained: dict[str, Path], algo: str) -> None:
     d = trained[algo]
@@ -60,6 +71,7 @@ def test_training_writes_model_env_json_and_tensorboard(trained: dict[str, Path]
     assert not [p for p in d.iterdir() if p.name.endswith(".tmp") or ".tmp." in p.name]  # atomic writes left nothing
 
 
+@pytest.mark.expensive
 @pytest.mark.parametrize("algo", ALGOS)
 def test_model_loads_and_predicts_valid_actions(trained: dict[str, Path], algo: str) -> None:
     env = gym.make(HALLWAY, observability=OBS)
@@ -75,6 +87,7 @@ def test_model_loads_and_predicts_valid_actions(trained: dict[str, Path], algo: 
     assert model.observation_space.shape == (25,)
 
 
+@pytest.mark.expensive
 def test_training_repeats_under_a_seed(trained: dict[str, Path], tmp_path: Path) -> None:
     again = train_rl(HALLWAY, "dqn", STEPS, 0, OBS, tmp_path / "dqn", progress=False)
     env = gym.make(HALLWAY, observability=OBS)
@@ -86,6 +99,7 @@ def test_training_repeats_under_a_seed(trained: dict[str, Path], tmp_path: Path)
         assert np.array_equal(pa.numpy(), pb.numpy()), na
 
 
+@pytest.mark.expensive
 def test_train_rl_rejects_bad_arguments(tmp_path: Path, trained: dict[str, Path]) -> None:
     with pytest.raises(ValueError, match="unknown algorithm 'a2c'"):
         train_rl(HALLWAY, "a2c", 100, 0, OBS, tmp_path / "x", progress=False)
@@ -133,7 +147,7 @@ def test_goal_shaping_is_a_potential_difference() -> None:
 # --- vectorised envs -----------------------------------------------------------------------------------
 
 
-def test_env_under_make_vec_env() -> None:
+def test_env_under_make_vec_env(sb3: None) -> None:
     from stable_baselines3.common.env_util import make_vec_env
 
     venv = make_vec_env(HALLWAY, n_envs=2, seed=0, env_kwargs={"observability": OBS})
@@ -149,7 +163,7 @@ def test_env_under_make_vec_env() -> None:
     venv.close()
 
 
-def test_env_under_subproc_vec_env() -> None:
+def test_env_under_subproc_vec_env(sb3: None) -> None:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -173,6 +187,7 @@ def test_env_under_subproc_vec_env() -> None:
 # --- evaluation ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.expensive
 @pytest.mark.parametrize("deterministic", [True, False])
 def test_evaluation_is_deterministic_under_a_seed(trained: dict[str, Path], deterministic: bool) -> None:
     a = evaluate_rl(trained["dqn"], n_episodes=6, seed=11, deterministic=deterministic)
@@ -184,6 +199,7 @@ def test_evaluation_is_deterministic_under_a_seed(trained: dict[str, Path], dete
     assert lo <= a.success_rate <= hi
 
 
+@pytest.mark.expensive
 def test_maskable_evaluation_and_summary(trained: dict[str, Path]) -> None:
     ev = evaluate_rl(trained["maskable-ppo"], n_episodes=3, seed=0)
     assert ev.algo == "maskable-ppo"
@@ -195,6 +211,7 @@ def test_maskable_evaluation_and_summary(trained: dict[str, Path]) -> None:
 # --- refusing a model of another world -----------------------------------------------------------------
 
 
+@pytest.mark.expensive
 def test_load_refuses_another_map(trained: dict[str, Path]) -> None:
     office = gym.make(OFFICE, observability=OBS)
     with pytest.raises(ValueError, match=r"trained on map 'hallway' \(hash [0-9a-f]+\) at observability 0.3") as exc:
@@ -204,6 +221,7 @@ def test_load_refuses_another_map(trained: dict[str, Path]) -> None:
         evaluate_rl(trained["ppo"], OFFICE, n_episodes=1)
 
 
+@pytest.mark.expensive
 def test_load_refuses_another_observability(trained: dict[str, Path]) -> None:
     with pytest.raises(ValueError, match=r"at observability 0.3, .*this env is map 'hallway' .* at observability 0.5"):
         load_rl(trained["ppo"], gym.make(HALLWAY, observability=0.5))
@@ -216,11 +234,7 @@ def test_load_refuses_another_observability(trained: dict[str, Path]) -> None:
 # --- the rl method in trials ---------------------------------------------------------------------------
 
 
-def _episode_seed(seed: int) -> int:
-    """run_trial's episode seed (see mirl_learn.trial.run_trial)."""
-    return int(np.random.SeedSequence(seed).spawn(2)[0].generate_state(1)[0])
-
-
+@pytest.mark.expensive
 @pytest.mark.parametrize("algo", ALGOS)
 def test_rl_method_drives_l_as_in_the_gym_env(trained: dict[str, Path], algo: str) -> None:
     """The trial's L is the model acting on the gym env's observation: same episode, same outcome."""
@@ -230,7 +244,7 @@ def test_rl_method_drives_l_as_in_the_gym_env(trained: dict[str, Path], algo: st
     assert result.lba is None
     env = gym.make(HALLWAY, observability=OBS)
     model = load_rl(d, env)
-    obs, _ = env.reset(seed=_episode_seed(5))
+    obs, _ = env.reset(seed=trial_seeds(5)[0])  # run_trial's episode seed
     steps, first_move, info = 0, None, {}
     while True:
         kwargs = {"action_masks": env.unwrapped.action_masks().astype(bool)} if algo == "maskable-ppo" else {}
@@ -245,22 +259,26 @@ def test_rl_method_drives_l_as_in_the_gym_env(trained: dict[str, Path], algo: st
     assert (result.outcome, result.steps, result.go_time) == (outcome, steps, first_move)
 
 
+@pytest.mark.expensive
 def test_rl_method_acts_every_step(trained: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
     method = get_method("rl", model=str(trained["dqn"]))
-    calls: list[np.ndarray] = []
+    calls: list[SubjectView] = []
     original = type(method).act
 
-    def spy(self, observation, action_mask=None):  # type: ignore[no-untyped-def]
-        calls.append(observation)
-        return original(self, observation, action_mask)
+    def spy(self, view):  # type: ignore[no-untyped-def]
+        calls.append(view)
+        return original(self, view)
 
     monkeypatch.setattr(type(method), "act", spy)
     result = run_trial("hallway", method, observability=OBS, seed=1)
     assert len(calls) == result.steps
-    assert all(c.shape == (25,) and c.dtype == np.float32 for c in calls)
-    assert calls[0][6] == 0.0  # it acts from t=0, without an observe phase
+    assert [v.t for v in calls] == list(range(result.steps))  # it acts from t=0, without an observe phase
+    assert all(v.observation.shape == (25,) and v.observation.dtype == np.float32 for v in calls)
+    assert calls[0].observation[6] == 0.0
+    assert method.report().learned is None
 
 
+@pytest.mark.expensive
 def test_rl_method_refuses_a_mismatched_model(trained: dict[str, Path]) -> None:
     opts = {"model": str(trained["ppo"])}
     with pytest.raises(ValueError, match=r"observability 0\.5"):
@@ -288,7 +306,10 @@ def test_summarise_and_wilson() -> None:
 # --- the command line ----------------------------------------------------------------------------------
 
 
-def test_cli_train_rl_writes_model_env_json_and_logs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.expensive
+def test_cli_train_rl_writes_model_env_json_and_logs(
+    sb3: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     argv = ["train-rl", "--env", HALLWAY, "--algo", "ppo", "--timesteps", "256", "--seed", "2"]
     argv += ["--observability", "0.3", "--out", str(out), "--quiet", "--eval-episodes", "2"]
@@ -338,6 +359,7 @@ def test_cli_train_rl_rejects_bad_input(
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.expensive
 def test_cli_user_errors_exit_2(
     tmp_path: Path, trained: dict[str, Path], capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -350,9 +372,47 @@ def test_cli_user_errors_exit_2(
     code = main(["penetrate", "--method", "rl", "--model", str(trained["ppo"]), "--no-gif", "--out", str(tmp_path)])
     assert code == 2  # trained at 0.3, this trial is line of sight
     assert "line of sight" in capsys.readouterr().err
+    code = main(["train-rl", "--timesteps", "10", "--out", str(tmp_path / "z"), "--algo-kwargs", '{"n_stepz": 8}'])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "ppo has no options ['n_stepz']" in err
+    assert "n_steps" in err  # it lists the ones it takes
+    assert not (tmp_path / "z").exists()
+
+
+def test_cli_says_what_to_install_without_the_rl_extra(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # as if not installed
+    monkeypatch.setitem(sys.modules, "sb3_contrib", None)
     code = main(["train-rl", "--timesteps", "10", "--out", str(tmp_path / "y"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2
     assert 'pip install "mirl[rl]"' in err
     assert "Traceback" not in err
+    with pytest.raises(RLDependencyError, match="stable_baselines3 is not installed"):
+        train_rl(HALLWAY, "dqn", 10, 0, OBS, tmp_path / "y", progress=False)
+    assert not (tmp_path / "y").exists()
+
+
+def test_train_rl_refuses_an_unknown_env_id(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(UsageError, match=r"unknown Gymnasium id 'mirl/Penetrate-Atrium-v0'; mirl's: .*Hallway"):
+        train_rl("mirl/Penetrate-Atrium-v0", "ppo", 10, 0, OBS, tmp_path / "x", progress=False)
+    code = main(["train-rl", "--env", "mirl/Nope-v0", "--timesteps", "10", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert (code, err.count("\n")) == (2, 1)  # one line, no traceback
+    assert "unknown Gymnasium id 'mirl/Nope-v0'" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_trial_outcomes_are_the_sweep_rows_of_the_given_seeds() -> None:
+    """The RL comparison runs trials through the sweep's one runner, on episode seeds 0..N-1."""
+    rows = trial_outcomes("hallway", "random", [3, 0, 1], observability=OBS, observe_steps=20, workers=1)
+    assert [r["seed"] for r in rows] == [3, 0, 1]
+    assert all(r["model"] is None and r["error"] == "" and r["lba_patroller_0"] == "" for r in rows)
+    for r in rows:
+        t = run_trial("hallway", "random", observability=OBS, observe_steps=20, seed=r["seed"])
+        assert (r["outcome"], r["steps"], r["go_time"]) == (t.outcome, t.steps, t.go_time)
+    assert summarise(rows)["n"] == 3
+    with pytest.raises(RuntimeError, match=r"failed; the first: .*no-such-config"):
+        trial_outcomes("no-such-config", "random", [0], observability=OBS, observe_steps=20)

@@ -12,7 +12,18 @@ from pathlib import Path
 
 import pytest
 
-from mirl_learn.sweep import COLUMNS, SpecError, load_spec, read_results, run_sweep, trials
+from mirl_learn.sweep import (
+    SpecError,
+    load_spec,
+    read_results,
+    result_columns,
+    run_one,
+    run_sweep,
+    spec_columns,
+    trials,
+)
+
+COLUMNS = result_columns(["patroller_0", "patroller_1"])  # the shipped configs' agents
 
 TIMING = {"learn_s", "plan_s", "total_s"}
 
@@ -94,6 +105,46 @@ def test_the_episode_limit_reaches_the_trial(tmp_path):
     # without the factor the row records the config's own limit
     run_sweep(load_spec(_spec(tmp_path)), tmp_path / "plain", progress=False)
     assert {r["max_steps"] for r in read_results(tmp_path / "plain")} == {"400"}
+
+
+def test_the_columns_of_the_shipped_configs(tmp_path):
+    spec = load_spec(_spec(tmp_path, SMALL.replace("config: [hallway]", "config: [hallway, office]")))
+    assert spec_columns(spec) == COLUMNS
+    assert COLUMNS[14:17] == ["lba_joint", "lba_patroller_0", "lba_patroller_1"]
+    assert len(COLUMNS) == len(set(COLUMNS)) == 24
+
+
+def test_the_columns_follow_the_configs_agents(tmp_path):
+    """A config whose patrollers have other names gets its own accuracy columns."""
+    text = (Path(__file__).resolve().parents[1] / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    renamed = text.replace("name: hallway", "name: renamed").replace("patroller_0:", "alice:")
+    renamed = renamed.replace("patroller_1:", "bob:")
+    (tmp_path / "renamed.yaml").write_text(renamed, encoding="utf-8")
+    config = str(tmp_path / "renamed.yaml")
+    spec_text = SMALL.replace("config: [hallway]", f"config: [{config}, hallway]").replace(
+        "method: [known-policy, random]", "method: [mirl]"
+    )
+    spec = load_spec(_spec(tmp_path, spec_text.replace("runs_per_point: 2", "runs_per_point: 1")))
+    columns = spec_columns(spec)
+    assert [c for c in columns if c.startswith("lba_")] == [
+        "lba_joint",
+        "lba_alice",
+        "lba_bob",
+        "lba_patroller_0",
+        "lba_patroller_1",
+    ]
+    run_sweep(spec, tmp_path / "out", progress=False)
+    rows = {r["config"]: r for r in read_results(tmp_path / "out")}
+    assert list(rows[config]) == columns
+    assert rows[config]["error"] == "", rows[config]["error"]
+    assert rows[config]["lba_alice"] != ""
+    assert rows[config]["lba_patroller_0"] == ""
+    assert rows["hallway"]["lba_patroller_0"] != ""
+    assert rows["hallway"]["lba_alice"] == ""
+    # one trial's own row has its own agents' columns
+    one = run_one(next(t for t in trials(spec) if t.config == config))
+    assert [c for c in one if c.startswith("lba_")] == ["lba_joint", "lba_alice", "lba_bob"]
+    assert float(one["lba_alice"]) == float(rows[config]["lba_alice"])
 
 
 def test_a_table_with_other_columns_is_not_appended_to(tmp_path):

@@ -1,8 +1,10 @@
-"""The methods registry (mirl_learn.methods) and the penetration trial (mirl_learn.trial)."""
+"""The subject-policy protocol (mirl_learn.subject), the methods registry (mirl_learn.methods)
+and the penetration trial (mirl_learn.trial)."""
 
 from __future__ import annotations
 
 import json
+import textwrap
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,12 +14,18 @@ from PIL import Image
 
 import mirl_env
 import mirl_learn.methods as methods
+from mirl_env.constants import Action
 from mirl_env.logs import read_episode_log
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel
-from mirl_learn.methods import Learned, Method, available_methods, get_method, register_method
+from mirl_learn.errors import UsageError
+from mirl_learn.learned import Learned
+from mirl_learn.methods import available_methods, get_method, register_method
 from mirl_learn.observations import Observations
-from mirl_learn.trial import SubjectAgent, TrialResult, run_trial
+from mirl_learn.paths import shortest_path_policy
+from mirl_learn.planning import PlanningPolicy
+from mirl_learn.subject import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
+from mirl_learn.trial import TrialResult, run_trial
 
 BUILTIN = ["known-policy", "mirl", "mirl-interaction", "random"]
 KEYS = {"method", "seed", "observability", "observe_steps", "success", "detected", "lba", "timings"}
@@ -34,10 +42,8 @@ def registry() -> Iterator[None]:
     methods._REGISTRY.update(before)
 
 
-class Oracle(Method):
+class Oracle(PlanningPolicy):
     """A user method: the true policies and equilibrium, reported as learned."""
-
-    learns = True
 
     @classmethod
     def option_names(cls) -> list[str]:
@@ -53,39 +59,61 @@ class Oracle(Method):
         )
 
 
+class WaitThenRun(SubjectPolicy):
+    """A user policy of another kind: waits ``observe_steps``, then takes the shortest path;
+    keeps every view it was shown."""
+
+    def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
+        self.route = shortest_path_policy(view.model)
+        self.leave = settings.observe_steps
+        self.views: list[SubjectView] = []
+
+    def act(self, view: SubjectView) -> int:
+        self.views.append(view)
+        return int(Action.STOP) if view.t < self.leave else int(self.route[view.pose])
+
+
 # --- registry ---------------------------------------------------------------------------------------------
 
 
-def test_available_methods_are_the_four_builtins() -> None:
+def test_available_methods_are_the_builtins_and_rl() -> None:
     names = available_methods()
     assert names == sorted(names)
-    assert set(BUILTIN) <= set(names)  # (other modules may register more, e.g. an RL subject)
+    assert set(BUILTIN) | {"rl"} <= set(names)  # rl is listed before its module is imported
     for name in BUILTIN:
         method = get_method(name)
-        assert isinstance(method, Method)
+        assert isinstance(method, SubjectPolicy)
         assert method.name == name
-    assert get_method("known-policy").learns is False
-    assert get_method("random").plans is False
-    assert get_method("mirl").learns
-    assert get_method("mirl-interaction").learns
+    # the three planning methods share one loop and differ only in how they model the patrollers
+    assert all(isinstance(get_method(n), PlanningPolicy) for n in ("known-policy", "mirl", "mirl-interaction"))
+    assert not isinstance(get_method("random"), PlanningPolicy)
 
 
 def test_unknown_method_lists_the_known_ones() -> None:
-    with pytest.raises(ValueError, match="nope") as info:
+    with pytest.raises(UsageError, match="nope") as info:
         get_method("nope")
-    for name in BUILTIN:
+    for name in [*BUILTIN, "rl"]:
         assert name in str(info.value)
 
 
 def test_unknown_options_raise() -> None:
     assert get_method("mirl", max_evaluations=10).options == {"max_evaluations": 10}
     assert get_method("mirl-interaction", seed=3, rollouts_per_candidate=4).options["seed"] == 3
-    with pytest.raises(ValueError, match="bogus"):
+    with pytest.raises(UsageError, match="bogus"):
         get_method("mirl", bogus=1)
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(UsageError, match="seed"):
         get_method("known-policy", seed=1)
-    with pytest.raises(ValueError, match="rollouts_per_candidate"):
+    with pytest.raises(UsageError, match="rollouts_per_candidate"):
         get_method("mirl", rollouts_per_candidate=4)
+
+
+def test_rl_is_found_on_lookup_and_needs_a_model() -> None:
+    with pytest.raises(UsageError, match="needs the option model=DIR"):
+        get_method("rl")
+    policy = get_method("rl", model="runs/none")
+    assert isinstance(policy, SubjectPolicy)
+    assert policy.name == "rl"
+    assert type(policy).__module__ == "mirl_learn.rl.policy"
 
 
 def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
@@ -108,12 +136,44 @@ def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
     )
     assert "oracle y" in again.notes
     assert (again.outcome, again.steps) == (result.outcome, result.steps)
+    # and the oracle plans exactly as known-policy does (same model of the patrollers, same loop)
+    known = run_trial("hallway", "known-policy", observability=0.3, observe_steps=40, seed=2, agent_options=FAST)
+    assert (known.outcome, known.steps, known.go_time) == (result.outcome, result.steps, result.go_time)
+    assert known.lba is None
+
+
+def test_a_user_policy_of_its_own_kind_runs_in_a_trial(registry: None) -> None:
+    register_method("test-wait-then-run")(WaitThenRun)
+    policy = get_method("test-wait-then-run")
+    result = run_trial("hallway", policy, observability=0.3, observe_steps=25, seed=4)
+    assert result.method == "test-wait-then-run"
+    assert result.go_time == 25  # the first step at which it did not STOP
+    assert result.lba is None  # it reports no learned model: no accuracy, no equilibrium
+    assert result.equilibrium is None
+    assert result.prediction is None
+    assert (result.rounds, result.timings["learn_s"], result.plan_value) == (0, 0.0, None)
+    assert [v.t for v in policy.views] == list(range(result.steps))
+
+
+def test_the_docstring_example_of_register_method_works(registry: None) -> None:
+    doc = register_method.__doc__
+    assert doc is not None
+    assert "::\n\n" in doc
+    block = textwrap.dedent(doc.split("::\n\n", 1)[1])
+    block = block.replace("observe_steps=60)", "observe_steps=60, agent_options=FAST)")
+    scope: dict = {"FAST": FAST}
+    exec(compile(block, "register_method.__doc__", "exec"), scope)
+    assert "stand-still" in available_methods()
+    result = scope["result"]
+    assert result.method == "stand-still"
+    assert result.lba is not None  # it learned (badly): its accuracy is reported
+    assert 0.0 <= result.lba["joint"] < 1.0
 
 
 def test_duplicate_name_raises(registry: None) -> None:
-    class Other(Method):
-        def learn(self, model: WorldModel, obs: Observations) -> Learned:
-            raise NotImplementedError
+    class Other(SubjectPolicy):
+        def act(self, view: SubjectView) -> int:
+            return int(Action.STOP)
 
     with pytest.raises(ValueError, match="already registered"):
         register_method("mirl")(Other)
@@ -122,6 +182,32 @@ def test_duplicate_name_raises(registry: None) -> None:
     register_method("test-other")(Other)  # the same class again is harmless
     with pytest.raises(ValueError, match="test-other"):
         register_method("test-other")(Oracle)
+
+
+@pytest.mark.parametrize("method", ["known-policy", "random"])
+def test_methods_that_learn_nothing_report_no_model(method: str) -> None:
+    policy = get_method(method)
+    result = run_trial("hallway", policy, observability=0.3, observe_steps=30, seed=3, agent_options=FAST)
+    report = policy.report()
+    assert isinstance(report, Report)
+    assert report.learned is None
+    assert result.lba is None
+    assert result.equilibrium is None
+    if method == "known-policy":  # it still planned with the truth
+        assert report.rounds >= 1
+        assert report.projection is not None or result.go_time is None
+
+
+def test_settings_are_checked() -> None:
+    assert SubjectSettings.from_options(30, FAST).n_rollouts == 100
+    with pytest.raises(UsageError, match=r"unknown subject settings \['rollouts'\]"):
+        SubjectSettings.from_options(30, {"rollouts": 10})
+    with pytest.raises(UsageError, match="planner must be"):
+        SubjectSettings(planner="astar")
+    with pytest.raises(UsageError, match="observe_steps must be a whole number >= 0"):
+        SubjectSettings(observe_steps=-1)
+    with pytest.raises(UsageError, match="planner"):
+        run_trial("hallway", "random", agent_options={"planner": "astar"})
 
 
 # --- trials -----------------------------------------------------------------------------------------------
@@ -223,36 +309,47 @@ def test_known_policy_succeeds_at_least_as_often_as_random() -> None:
     assert goals["known-policy"] >= goals["random"], goals
 
 
-def test_subject_agent_sees_nothing_when_nothing_is_visible() -> None:
-    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=0.0))
-    assert not model.visible_patroller_cells(0.0).any()
-    agent = SubjectAgent(model, get_method("known-policy"), observe_steps=30, rng=np.random.default_rng(0), **FAST)
+def _drive(model: WorldModel, policy: SubjectPolicy, *, seed: int, max_steps: int, observe_steps: int):
+    driver = SubjectDriver(
+        model, policy, rng=np.random.default_rng(0), settings=SubjectSettings(observe_steps=observe_steps, **FAST)
+    )
     truth: list[list[int]] = []
 
     def observer(world: PatrolWorld) -> None:
         truth.append(list(world.patrollers))
 
-    summary = run_episode(model, seed=0, subject_policy=agent, max_steps=60, observer=observer)
-    seen = np.array(agent.sightings)
-    assert seen.shape == (summary.steps, 2)
+    summary = run_episode(model, seed=seed, subject_policy=driver, max_steps=max_steps, observer=observer)
+    return driver, np.array(truth)[: summary.steps], summary
+
+
+def test_the_driver_shows_nothing_when_nothing_is_visible() -> None:
+    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=0.0))
+    assert not model.visible_patroller_cells(0.0).any()
+    driver, truth, summary = _drive(model, get_method("known-policy"), seed=0, max_steps=60, observe_steps=30)
+    seen = driver.sightings
+    assert seen.shape == (2, summary.steps)
     assert (seen == -1).all()
     assert len({tuple(p) for p in truth}) > 1  # the patrollers did move, unseen
 
 
-def test_subject_agent_records_exactly_what_l_sees() -> None:
+def test_the_view_holds_exactly_what_l_sees() -> None:
     f = 0.5
     model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
     watched = model.visible_patroller_cells(f)
-    agent = SubjectAgent(model, get_method("random"), observe_steps=1000, rng=np.random.default_rng(0))
-    truth: list[list[int]] = []
-
-    def observer(world: PatrolWorld) -> None:
-        truth.append(list(world.patrollers))
-
-    summary = run_episode(model, seed=1, subject_policy=agent, max_steps=120, observer=observer)
-    seen = np.array(agent.sightings)
-    true = np.array(truth)[: summary.steps]
-    expected = np.where(watched[true >> 2], true, -1)
-    assert np.array_equal(seen, expected)
-    assert (seen >= 0).any()
-    assert (seen == -1).any()
+    policy = WaitThenRun()
+    driver, true, summary = _drive(model, policy, seed=1, max_steps=120, observe_steps=1000)
+    expected = np.where(watched[model.patroller.cell_of(true)], true, -1).T  # (N, T)
+    assert np.array_equal(driver.sightings, expected)
+    assert (expected >= 0).any()
+    assert (expected == -1).any()
+    assert len(policy.views) == summary.steps
+    for view in policy.views:
+        assert view.pose == model.subject_start  # it waited at S
+        assert np.array_equal(view.sightings, expected[:, : view.t + 1])
+        assert not view.sightings.flags.writeable
+        assert view.observation.shape == (25,)
+        assert view.observation.dtype == np.float32
+        assert view.action_mask.shape == (5,)
+        assert view.visible is model.visible(f)
+        # no ground truth: nothing in the view is (or holds) the running world
+        assert not any(isinstance(v, PatrolWorld) for v in vars(view).values())

@@ -1,0 +1,223 @@
+"""The ``mirl`` commands: each takes the parsed arguments, does its work through the library,
+and prints what :mod:`mirl_learn.cli.reports` makes of the result. Returns the exit code."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from mirl_env.config import EnvConfig
+from mirl_env.constants import Action
+from mirl_env.logs import LogError, read_episode_log
+from mirl_env.render import write_gif
+from mirl_env.rollout import run_episode
+from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
+from mirl_learn.cli import reports
+from mirl_learn.errors import UsageError
+from mirl_learn.paths import shortest_path_policy, walk
+from mirl_learn.seeds import evaluation_seed, record_seed
+
+__all__ = ["cmd_demo", "cmd_fit", "cmd_penetrate", "cmd_plot", "cmd_record", "cmd_sweep", "cmd_train_rl"]
+
+
+def _config(args: argparse.Namespace) -> EnvConfig:
+    overrides = {} if args.observability is None else {"observability": args.observability}
+    return resolve_config(config=args.config, **overrides)
+
+
+def _path_cells(model: WorldModel, policy: Any, pose: int) -> list[tuple[int, int]]:
+    """The cells of L's noiseless path from ``pose`` under ``policy`` (each cell once in a row)."""
+    cells: list[tuple[int, int]] = []
+    for c in model.subject.pose_cell[walk(model.subject, policy, pose, model.goal_cells)]:
+        rc = (int(model.subject.cells[c, 0]), int(model.subject.cells[c, 1]))
+        if not cells or cells[-1] != rc:
+            cells.append(rc)
+    return cells
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    model = world_model(cfg)
+    policy = shortest_path_policy(model)
+    observe = args.observe_steps
+
+    def subject(world: PatrolWorld) -> int:
+        return int(Action.STOP) if world.t < observe else int(policy[world.subject])
+
+    def overlay(world: PatrolWorld) -> dict:
+        return {"plan": _path_cells(model, policy, world.subject)} if world.t >= observe else {}
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    summary = run_episode(
+        model,
+        seed=args.seed,
+        subject_policy=subject,
+        log_path=out / "episode.jsonl",
+        overwrite=True,
+        frames=not args.no_gif,
+        ascii=args.ascii,
+        overlay=overlay,
+    )
+    elapsed = time.perf_counter() - t0
+    gif = None if args.no_gif else write_gif(summary.frames, out / "episode.gif", fps=args.fps)
+    if args.ascii:
+        print(reports.frames(summary.ascii_frames))
+    result = summary.as_dict() | {
+        "config": cfg.name,
+        "observability": cfg.sensing.observability,
+        "observe_steps": observe,
+        "gif": None if gif is None else str(gif),
+        "seconds": round(elapsed, 3),
+    }
+    print(reports.demo(result, model.agents, as_json=args.json))
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    model = world_model(cfg)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    written = skipped = 0
+    for i in tqdm(range(args.episodes), desc="recording", unit="episode", disable=args.quiet):
+        path = out / f"episode-{i:05d}.jsonl"
+        if path.exists() and not args.overwrite:
+            try:
+                if read_episode_log(path).outcome is not None:
+                    skipped += 1
+                    continue
+            except LogError:
+                pass  # a torn log from an interrupted run: record it again
+        run_episode(model, seed=record_seed(args.seed, i), max_steps=args.steps, log_path=path, overwrite=True)
+        written += 1
+    print(reports.record(written, skipped, args.steps or cfg.max_steps, str(out)))
+    return 0
+
+
+def cmd_penetrate(args: argparse.Namespace) -> int:
+    from mirl_learn.trial import run_trial
+
+    out = Path(args.out)
+    result = run_trial(
+        _config(args),
+        args.method,
+        method_options={"model": args.model} if args.model is not None else None,
+        observe_steps=args.observe_steps,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        log_path=out / "episode.jsonl",
+        gif_path=None if args.no_gif else out / "episode.gif",
+        ascii=args.ascii,
+        agent_options={"planner": args.planner},
+    )
+    if args.ascii:
+        print(reports.frames(result.ascii_frames))
+    print(reports.penetrate(result.as_dict(), as_json=args.json))
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from mirl_learn.methods import get_method
+    from mirl_learn.metrics import behaviour_accuracy
+    from mirl_learn.observations import concatenate, from_log
+    from mirl_learn.planning import PlanningPolicy
+
+    method = get_method(args.method)
+    if not isinstance(method, PlanningPolicy):
+        raise UsageError(f"method {args.method!r} does not model the patrollers; use mirl or mirl-interaction")
+    logs = [read_episode_log(p) for p in args.logs]
+    header_cfg = EnvConfig.from_dict(logs[0].header["config"], source=f"{args.logs[0]} (header config)")
+    model = world_model(resolve_config(config=args.config) if args.config else header_cfg)
+    obs = concatenate([from_log(model, log, steps=args.steps) for log in logs])
+    learned = method.learn(model, obs)
+    truth = all(log.has_truth for log in logs)
+    out = {
+        "method": args.method,
+        "logs": [str(p) for p in args.logs],
+        "steps": obs.n_steps,
+        "pairs": [len(p) for p in obs.pairs],
+        "interactions_seen": len(obs.interactions),
+        "weights": {
+            a: dict(zip(model.feature_names, map(float, w), strict=True))
+            for a, w in zip(model.agents, learned.weights, strict=True)
+        }
+        if learned.weights is not None
+        else None,
+        "equilibrium": None if learned.equilibrium is None else list(learned.equilibrium),
+        "equilibrium_weights": [round(float(w), 4) for w in learned.equilibrium_weights],
+        "lba": behaviour_accuracy(model, learned) if truth else None,
+        "seconds": round(learned.seconds, 3),
+        "notes": learned.notes,
+    }
+    print(reports.fit(out, learned.equilibria, as_json=args.json))
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from mirl_learn.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    if args.runs_per_point is not None:  # a prefix of the full sweep: the same trials, ids and seeds
+        spec = spec.model_copy(update={"runs_per_point": args.runs_per_point})
+    counts = run_sweep(
+        spec, args.out, backend=args.backend, workers=args.workers, address=args.address, progress=not args.quiet
+    )
+    print(reports.sweep(spec.name, counts, args.out))
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from mirl_learn.plots import draw_figures
+
+    out = draw_figures(args.dir)
+    print(reports.plot(out["summary"], len(out["files"]), args.dir))
+    return 0
+
+
+def cmd_train_rl(args: argparse.Namespace) -> int:
+    from mirl_learn.rl import evaluate_rl, train_rl
+
+    name = args.env.rsplit("/", 1)[-1]
+    obs = "los" if args.observability is None else f"{args.observability:g}"
+    out = Path(args.out) if args.out else Path("runs/rl") / f"{name}-{args.algo}-obs{obs}-s{args.seed}"
+    t0 = time.perf_counter()
+    train_rl(
+        args.env,
+        args.algo,
+        args.timesteps,
+        args.seed,
+        args.observability,
+        out,
+        n_envs=args.n_envs,
+        vec_env=args.vec_env,
+        progress=not args.quiet,
+        overwrite=args.overwrite,
+        shaping=args.shaping,
+        env_kwargs=args.env_kwargs,
+        **args.algo_kwargs,
+    )
+    seconds = time.perf_counter() - t0
+    ev = None
+    if args.eval_episodes:
+        seed = evaluation_seed(args.seed) if args.eval_seed is None else args.eval_seed
+        ev = evaluate_rl(out, n_episodes=args.eval_episodes, seed=seed)
+    result = {
+        "out": str(out),
+        "seconds": seconds,
+        "evaluation": None if ev is None else ev.as_dict(),
+        "algo": args.algo,
+        "env": args.env,
+        "observability": args.observability,
+        "seed": args.seed,
+        "timesteps": args.timesteps,
+        "model": str(out / "model.zip"),
+        "env_json": str(out / "env.json"),
+        "tensorboard": str(out / "tb") if (out / "tb").is_dir() else None,
+    }
+    print(reports.train_rl(result, None if ev is None else ev.summary(), as_json=args.json))
+    return 0

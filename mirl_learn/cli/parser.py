@@ -1,0 +1,190 @@
+"""The ``mirl`` argument parser: the commands, their options, and the checks on each value
+(a bad value is a usage message and exit code 2, before any work)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from mirl_learn.cli.commands import (
+    cmd_demo,
+    cmd_fit,
+    cmd_penetrate,
+    cmd_plot,
+    cmd_record,
+    cmd_sweep,
+    cmd_train_rl,
+)
+
+__all__ = ["build_parser"]
+
+
+def _observability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"observability must be in [0, 1], got {v}")
+    return v
+
+
+def _nonneg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {v}")
+    return v
+
+
+def _positive(text: str) -> int:
+    v = _nonneg(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
+    return v
+
+
+def _shaping(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {v}")
+    return v
+
+
+def _fps(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {v}")
+    return v
+
+
+def _json_object(text: str) -> dict:
+    try:
+        v = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({exc})") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"ent_coef\": 0.01}}', got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mirl", description="Multi-robot IRL under occlusion with interactions.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def world_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--config", default="hallway", help="a shipped config name or a YAML path (default: hallway)")
+        p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+        p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
+
+    from mirl_learn.methods import available_methods
+
+    p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
+    world_args(p)
+    p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
+    p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
+    p.add_argument(
+        "--max-steps",
+        type=_positive,
+        default=None,
+        help="episode limit, observation included (default: the config's max_steps)",
+    )
+    p.add_argument("--model", default=None, help="with --method rl: a directory written by `mirl train-rl`")
+    p.add_argument("--out", default="runs/penetrate", help="output directory (default runs/penetrate)")
+    p.add_argument("--ascii", action="store_true", help="print every frame as text")
+    p.add_argument("--no-gif", action="store_true", help="do not write the animation")
+    p.add_argument(
+        "--planner",
+        choices=["routes", "mdp"],
+        default="routes",
+        help="routes: shortest routes scored rollout by rollout (default); mdp: the paper's time-indexed MDP",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_penetrate)
+
+    p = sub.add_parser("fit", help="learn the patrollers' rewards from episode logs")
+    p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world")
+    p.add_argument("--config", default=None, help="config of the world (default: the one in the first log's header)")
+    p.add_argument("--method", default="mirl-interaction", choices=["mirl", "mirl-interaction"])
+    p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("sweep", help="run a sweep spec's trials (resumable) into DIR/results.csv")
+    p.add_argument("spec", help="a sweep spec (YAML), e.g. configs/sweeps/paper-hallway.yaml")
+    p.add_argument("--out", required=True, help="results directory; rerun the same command to resume")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="process pool (default) or Ray")
+    p.add_argument("--workers", type=_positive, default=1, help="parallel trials (default 1)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--runs-per-point",
+        type=_positive,
+        default=None,
+        help="run only the first N runs of each point (the same trials as the full sweep; rerun without it to extend)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")
+    p.add_argument("dir", help="a sweep's results directory (holding results.csv)")
+    p.set_defaults(func=cmd_plot)
+
+    from mirl_learn.rl.artifacts import ALGOS
+
+    p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
+    p.add_argument(
+        "--env", default="mirl/Penetrate-Hallway-v0", help="Gymnasium id (default mirl/Penetrate-Hallway-v0)"
+    )
+    p.add_argument("--algo", choices=ALGOS, default="ppo", help="default ppo")
+    p.add_argument("--timesteps", type=_positive, default=100_000, help="env steps to train (default 100000)")
+    p.add_argument("--seed", type=_nonneg, default=0, help="seed of torch, numpy, the algorithm and the envs")
+    p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+    p.add_argument("--out", default=None, help="output directory (default runs/rl/ENV-ALGO-obsP-sSEED)")
+    p.add_argument("--n-envs", type=_positive, default=1, help="parallel envs (default 1)")
+    p.add_argument(
+        "--vec-env", choices=["dummy", "subproc"], default="dummy", help="in-process (default) or subprocesses"
+    )
+    p.add_argument(
+        "--shaping", type=_shaping, default=0.0, help="goal-distance potential shaping scale (default 0: none)"
+    )
+    p.add_argument(
+        "--algo-kwargs", type=_json_object, default={}, help="algorithm options as JSON, e.g. '{\"ent_coef\": 0.01}'"
+    )
+    p.add_argument(
+        "--env-kwargs", type=_json_object, default={}, help="more gym.make options as JSON (e.g. config overrides)"
+    )
+    p.add_argument("--eval-episodes", type=_nonneg, default=20, help="episodes of the closing evaluation (0: none)")
+    p.add_argument("--eval-seed", type=_nonneg, default=None, help="seed of the evaluation (default SEED + 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace a model already in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_train_rl)
+
+    p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
+    world_args(p)
+    p.add_argument("--observe-steps", type=_nonneg, default=60, help="steps L waits at S first (default 60)")
+    p.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
+    p.add_argument("--ascii", action="store_true", help="print every frame as text")
+    p.add_argument("--no-gif", action="store_true", help="do not write the animation")
+    p.add_argument("--fps", type=_fps, default=4.0, help="animation frames per second (default 4)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("record", help="record observation logs with L waiting at its vantage point")
+    world_args(p)
+    p.add_argument("--episodes", type=_nonneg, default=1, help="number of episodes (default 1)")
+    p.add_argument("--steps", type=_nonneg, default=None, help="steps per episode (default: the config's max_steps)")
+    p.add_argument("--out", required=True, help="directory for episode-NNNNN.jsonl files")
+    p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_record)
+    return parser

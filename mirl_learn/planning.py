@@ -1,0 +1,192 @@
+"""The planning methods' shared policy: observe, model the patrollers, project, plan, go.
+
+The loop is the paper's (Sec. 4): observe for ``observe_steps`` steps, model the patrollers
+(:meth:`PlanningPolicy.learn`, the one thing the planning methods differ in), project them
+from their last sightings, plan over (pose, t); go at the best start time in the window if
+the start state's value is positive, else keep observing and try again, until the
+episode's time limit. While L waits it re-projects and re-plans every ``replan_every``
+steps (fresh sightings sharpen the projection; this is cheap) and models the patrollers
+again every ``relearn_every`` steps (with the longer record).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mirl_env.constants import Action
+from mirl_env.model import Motion
+from mirl_env.world import WorldModel
+from mirl_learn.learned import Learned
+from mirl_learn.observations import Observations, from_sightings
+from mirl_learn.planner import Plan, RoutePlan, plan, plan_routes, watch_from_poses
+from mirl_learn.projection import occupancy, simulate
+from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
+
+__all__ = ["PlanningPolicy", "cell_occupancy"]
+
+
+def cell_occupancy(motion: Motion, occ: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """``cells[..., c]``: the pose probabilities ``occ[..., p]`` (..., P) of ``motion``'s poses
+    summed over the poses of each cell (its headings), shape (..., C)."""
+    o = np.asarray(occ, dtype=np.float64)
+    flat = o.reshape(-1, o.shape[-1])  # (M, P)
+    cells = np.zeros((motion.n_cells, flat.shape[0]))  # (C, M)
+    np.add.at(cells, motion.pose_cell, flat.T)  # pose by pose, headings in order
+    return cells.T.reshape(*o.shape[:-1], motion.n_cells)
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """A route plan as a time-indexed policy: STOP at S until the go time, then the route's
+    shortest-path policy (which also recovers from L's own slips)."""
+
+    policy: npt.NDArray[np.int64]  # (H, Ps)
+    value: float
+    cells: list[tuple[int, int, int]]
+
+    @classmethod
+    def from_route(cls, model: WorldModel, route: RoutePlan, *, slack: int) -> _Schedule:
+        H = route.go_time + len(route.poses) + slack
+        policy = np.tile(route.policy, (H, 1))
+        policy[: route.go_time] = int(Action.STOP)
+        rc = model.subject.pose_rc
+        cells = [(route.go_time + k, int(rc[p, 0]), int(rc[p, 1])) for k, p in enumerate(route.poses)]
+        return cls(policy, route.value, cells)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.policy.shape[0])
+
+    def should_go(self) -> bool:
+        return self.value > 0.0
+
+    def path(self) -> list[tuple[int, int, int]]:
+        return self.cells
+
+
+class PlanningPolicy(SubjectPolicy):
+    """L's observe-learn-plan-go loop; a subclass says how L models the patrollers (:meth:`learn`).
+
+    Its :class:`~mirl_learn.subject.Report` holds the last model (``learned``), the fits
+    (``rounds``), the plan's value and the projection L went with.
+    """
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        self._forget()
+
+    def learn(self, model: WorldModel, obs: Observations) -> Learned:
+        """L's model of the patrollers from what it observed."""
+        raise NotImplementedError
+
+    def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
+        self.model = view.model
+        self.rng = rng
+        self.settings = settings
+        self.next_decision = settings.observe_steps
+        self._forget()
+
+    def _forget(self) -> None:
+        """No model, plan, projection or timing yet."""
+        self.learned: Learned | None = None
+        self.learned_at: int | None = None
+        self.plan: Plan | _Schedule | None = None
+        self.plan_t0: int | None = None
+        self.projection: npt.NDArray[np.float64] | None = None  # cells[k, n, c] from plan_t0
+        self.watch: npt.NDArray[np.float64] | None = None
+        self.rounds = 0
+        self.learn_seconds = 0.0
+        self.plan_seconds = 0.0
+        self.notes: list[str] = []
+
+    def act(self, view: SubjectView) -> int:
+        t = view.t
+        if self.plan is None or self.plan_t0 is None:
+            if t < self.next_decision:
+                return int(Action.STOP)
+            self._decide(view)
+            if self.plan is None:
+                self.next_decision = t + self.settings.replan_every
+                return int(Action.STOP)
+        assert self.plan is not None
+        assert self.plan_t0 is not None
+        k = t - self.plan_t0
+        if k >= self.plan.horizon:
+            return int(Action.STOP)
+        return int(self.plan.policy[k, view.pose])
+
+    def report(self) -> Report:
+        return Report(
+            learned=self.learned,
+            rounds=self.rounds,
+            learn_seconds=self.learn_seconds,
+            plan_seconds=self.plan_seconds,
+            plan_value=None if self.plan is None else self.plan.value,
+            projection=self.projection,
+            projection_t0=self.plan_t0 if self.projection is not None else None,
+            notes=tuple(self.notes),
+        )
+
+    def _decide(self, view: SubjectView) -> None:
+        model, s = self.model, self.settings
+        t = view.t
+        obs = from_sightings(model, view.sightings, view.visible)
+        t0 = time.perf_counter()
+        if self.learned is None or self.learned_at is None or t - self.learned_at >= s.relearn_every:
+            self.learned = self.learn(model, obs)
+            self.learned_at = t
+            self.rounds += 1
+        learned = self.learned
+        t1 = time.perf_counter()
+        self.learn_seconds += t1 - t0
+        self.notes.extend(n for n in learned.notes if n not in self.notes)
+        starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
+        begin = min([st[1] for st in starts if st is not None], default=t)
+        horizon = s.window + s.plan_horizon
+        rollouts = simulate(
+            model,
+            learned.policies,
+            steps=t - begin + horizon,
+            n_rollouts=s.n_rollouts,
+            rng=self.rng,
+            starts=starts,
+            t0=begin,
+            equilibria=learned.equilibria or None,
+            equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
+            interactions=learned.interactions,
+            watched_cells=model.visible_patroller_cells(view.observability),
+            condition_until=t,
+        )
+        occ = occupancy(rollouts, model.patroller.n_poses)[t - begin :]  # (horizon+1, N, P) from now
+        watch = watch_from_poses(model, occ)
+        candidate: Plan | _Schedule
+        if s.planner == "mdp":
+            candidate = plan(model, watch, start_pose=view.pose)
+        else:
+            route = plan_routes(
+                model, rollouts.poses[:, t - begin :], rollouts.weights, window=s.window, start_pose=view.pose
+            )
+            candidate = _Schedule.from_route(model, route, slack=s.plan_horizon)
+        self.plan_seconds += time.perf_counter() - t1
+        if candidate.should_go():
+            self.plan, self.plan_t0, self.watch = candidate, t, watch
+            self.projection = cell_occupancy(model.patroller, occ)
+
+    def overlay(self, t: int) -> dict[str, Any]:
+        """The predicted watch and L's plan."""
+        out: dict[str, Any] = {}
+        if self.plan is not None and self.plan_t0 is not None and self.watch is not None:
+            k = t - self.plan_t0
+            if 0 <= k < self.watch.shape[0]:
+                grid = np.zeros(self.model.grid_map.chars.shape)
+                cells = self.model.subject.cells
+                grid[cells[:, 0], cells[:, 1]] = self.watch[k]
+                out["occupancy"] = np.clip(grid, 0.0, 1.0)
+            if k >= 0:
+                out["plan"] = [(r, c) for _, r, c in self.plan.path()]
+        return out

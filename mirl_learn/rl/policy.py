@@ -1,0 +1,57 @@
+"""The ``rl`` method: a trained stable-baselines3 agent as L's policy in a trial."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirl_learn.errors import UsageError
+from mirl_learn.methods import register_method
+from mirl_learn.rl.artifacts import MODEL_ZIP, algo_class, check_compatible, identity, read_env_json
+from mirl_learn.subject import SubjectPolicy, SubjectSettings, SubjectView
+
+__all__ = ["RLPolicy"]
+
+
+@register_method("rl")
+class RLPolicy(SubjectPolicy):
+    """A model-free agent trained by ``mirl train-rl`` (option ``model``: its output directory).
+
+    It sees what the gym env gives L (``view.observation``, and ``view.action_mask`` for
+    maskable-ppo) and acts from t=0, with ``deterministic`` (default True) actions; it
+    decides itself how long to wait at S, so a trial's ``observe_steps`` does not hold it
+    back. It learns nothing (no accuracy). A model trained for another map, observability or
+    time limit than the trial's is refused (UsageError, a ValueError).
+    """
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        if "model" not in options:
+            raise UsageError("method 'rl' needs the option model=DIR, a directory written by `mirl train-rl`")
+        self.out_dir = Path(options["model"])
+        self.deterministic = bool(options.get("deterministic", True))
+        self.agent: Any = None
+        self.algo = ""
+
+    @classmethod
+    def option_names(cls) -> list[str]:
+        return ["model", "deterministic"]
+
+    def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
+        meta = read_env_json(self.out_dir)
+        check_compatible(meta, identity(view.model), self.out_dir, "trial's world")
+        if self.agent is None or self.algo != meta["algo"]:
+            self.algo = meta["algo"]
+            self.agent = algo_class(self.algo).load(self.out_dir / MODEL_ZIP, device="cpu")
+
+    def act(self, view: SubjectView) -> int:
+        if self.agent is None:
+            raise RuntimeError("method 'rl' acts only after reset(view)")
+        if self.algo == "maskable-ppo":
+            mask = np.asarray(view.action_mask, dtype=bool)
+            action, _ = self.agent.predict(view.observation, deterministic=self.deterministic, action_masks=mask)
+        else:
+            action, _ = self.agent.predict(view.observation, deterministic=self.deterministic)
+        return int(action)

@@ -1,0 +1,155 @@
+"""The imitation library in a virtual environment of its own, and the runner that times its MCE IRL kernels there.
+
+imitation 1.0.1 pins gymnasium 0.29, which cannot sit in mirl's environment (gymnasium >= 1.0). So
+``scripts/bench_learn.py`` and ``scripts/make_imitation_fixture.py`` call :func:`imitation_python`, which
+creates ``.venv-imitation/`` at the repository's root (ignored by git) on first use, once::
+
+    python3 -m venv .venv-imitation
+    .venv-imitation/bin/python -m pip install torch==2.13.0      # first and pinned: never a multi-GB CUDA build
+    .venv-imitation/bin/python -m pip install imitation==1.0.1   # with seals, stable-baselines3, gymnasium 0.29
+
+(with ``--find-links /opt/wheels`` when that directory exists, as in ``scripts/venv.sh``; a few minutes and
+about 1.7 GB). Delete the directory to rebuild it; a change of :data:`REQUIREMENTS` rebuilds it by itself.
+
+Run by that environment's python, this file is the runner. It imports neither mirl nor pickle: it reads an
+MDP that ``TabularMDP.save_npz`` wrote (``T_data``, ``T_indices``, ``T_indptr``: CSR ``T[s*A + a, s']``;
+``reward[s]``; ``p0[s]``; ``horizon``; ``gamma``), builds the dense ``T[s, a, s']`` that imitation needs,
+times ``mce_partition_fh`` (soft value iteration, ``pi[t, s, a]``) and ``mce_occupancy_measures`` (state
+visitation ``D[t, s]``), each as the median of ``--repeats`` runs after one warm-up, and prints one JSON
+object with the milliseconds::
+
+    .venv-imitation/bin/python scripts/imitation_venv.py MDP.npz [--repeats 3] [--save-pi PI.npy]
+        [--save-visitation D.npy]
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV = ROOT / ".venv-imitation"
+#: pip install commands, in this order (the stamp in the environment records them).
+REQUIREMENTS = (("torch==2.13.0",), ("imitation==1.0.1",))
+WHEELS = Path("/opt/wheels")
+
+
+class VenvError(RuntimeError):
+    """The comparison environment could not be made or run (the message ends with the tool's last lines)."""
+
+
+def imitation_python(venv: Path = VENV) -> Path:
+    """The python of the comparison environment ``venv``, created and installed on first use."""
+    python, stamp, want = venv / "bin" / "python", venv / ".mirl-ready", json.dumps(REQUIREMENTS)
+    with open(venv.with_name(venv.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # two benchmarks started at once build it once
+        if python.exists() and stamp.exists() and stamp.read_text() == want:
+            return python
+        print(f"setting up {venv} for the imitation library (first run: a few minutes) ...", file=sys.stderr)
+        _run([shutil.which("python3") or sys.executable, "-m", "venv", "--clear", str(venv)], "python3 -m venv")
+        pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+        if WHEELS.is_dir():
+            pip += ["--find-links", str(WHEELS)]
+        for packages in REQUIREMENTS:
+            _run([*pip, *packages], f"pip install {' '.join(packages)}")
+        _run([str(python), "-c", "import imitation.algorithms.mce_irl, seals.base_envs"], "import imitation")
+        stamp.write_text(want)
+    return python
+
+
+def _run(command: list[str], what: str) -> None:
+    out = subprocess.run(command, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        tail = "\n".join((out.stdout + out.stderr).strip().splitlines()[-5:])
+        raise VenvError(f"{what} failed (exit {out.returncode}):\n{tail}")
+
+
+def run_imitation(python: Path, mdp_npz: Path, *options: str) -> dict[str, Any]:
+    """Run this file as the runner with ``python`` on ``mdp_npz``; its JSON result. BLAS gets one thread:
+    one core, as mirl's sparse kernels use, and a steadier clock on a shared machine."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env |= dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+    command = [str(python), str(Path(__file__).resolve()), str(mdp_npz), *options]
+    out = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
+    if out.returncode != 0:
+        raise VenvError(f"the imitation runner failed: {out.stderr.strip()[-300:]}")
+    result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+# --- the runner (executed by the comparison environment's python) ----------------------------------------
+
+
+def _dense_mdp(path: str) -> tuple[Any, Any, Any, int, float]:
+    """``T[s, a, s']`` (dense), ``R[s]``, ``p0[s]``, horizon and discount (1 for none) of a ``save_npz`` file."""
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as z:
+        S, A, H, gamma = int(z["n_states"]), int(z["n_actions"]), int(z["horizon"]), float(z["gamma"])
+        reward, p0 = np.asarray(z["reward"], dtype=np.float64), np.asarray(z["p0"], dtype=np.float64)
+        if H < 1:
+            raise SystemExit(f"{path}: imitation's MCE IRL needs a finite horizon")
+        if reward.shape != (S,):
+            raise SystemExit(f"{path}: imitation's MCE IRL takes a state reward of shape ({S},), not {reward.shape}")
+        if S * A * S * 8 > 8 * 2**30:
+            raise SystemExit(f"{path}: dense T[s, a, s'] needs {S * A * S * 8 / 2**30:.1f} GiB")
+        T = np.zeros((S * A, S))
+        T[np.repeat(np.arange(S * A), np.diff(z["T_indptr"])), z["T_indices"]] = z["T_data"]
+    return T.reshape(S, A, S), reward, p0, H, 1.0 if np.isnan(gamma) else gamma
+
+
+def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    """The median milliseconds of ``repeats`` calls after one warm-up, and the last result."""
+    result, times = fn(), []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(1e3 * (time.perf_counter() - t0))
+    return statistics.median(times), result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("mdp", help="an MDP written by TabularMDP.save_npz")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--save-pi", help="write imitation's pi[t, s, a] here (.npy)")
+    parser.add_argument("--save-visitation", help="write imitation's D[t, s], t < horizon, here (.npy)")
+    args = parser.parse_args()
+    import warnings
+
+    warnings.filterwarnings("ignore")  # gymnasium 0.29 and seals warn on import
+    import numpy as np
+    from imitation.algorithms import mce_irl
+    from seals import base_envs
+
+    T, reward, p0, H, gamma = _dense_mdp(args.mdp)
+    S = T.shape[0]
+    env = base_envs.TabularModelPOMDP(
+        transition_matrix=T,
+        observation_matrix=np.eye(S, dtype=np.float32),
+        reward_matrix=reward,
+        horizon=H,
+        initial_state_dist=p0,
+    )
+    soft_ms, (_, _, pi) = _median_ms(lambda: mce_irl.mce_partition_fh(env, discount=gamma), args.repeats)
+    occ_ms, (D, _) = _median_ms(lambda: mce_irl.mce_occupancy_measures(env, pi=pi, discount=gamma), args.repeats)
+    if args.save_pi:
+        np.save(args.save_pi, pi)
+    if args.save_visitation:
+        np.save(args.save_visitation, D[:H])  # imitation also returns D[H], the state after the last step
+    result = {"n_states": S, "n_actions": T.shape[1], "horizon": H, "soft_vi_ms": soft_ms, "occupancy_ms": occ_ms}
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
