@@ -1,9 +1,12 @@
 """mirl_env: the patrol world of Bogert & Doshi (AAMAS 2014) as Gymnasium and PettingZoo envs.
 
-Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v0`` and
-``mirl/Penetrate-Office-v0`` (with a native vector env,
+Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v1`` and
+``mirl/Penetrate-Office-v1`` (with a native vector env,
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``) and the
-PettingZoo ids ``mirl/Patrol-Hallway-v0`` and ``mirl/Patrol-Office-v0`` (parallel and AEC).
+PettingZoo ids ``mirl/Patrol-Hallway-v1`` and ``mirl/Patrol-Office-v1`` (parallel and AEC),
+each on its shipped config (``configs/hallway-v1.yaml``, ``office-v1.yaml``: patrols that
+stall, the authors' rewards). The ``-v0`` ids stay registered on ``hallway.yaml`` and
+``office.yaml`` (the paper's uniform noise), with their behaviour unchanged.
 """
 
 from __future__ import annotations
@@ -46,23 +49,27 @@ __all__ = [
 ]
 
 MAPS = {"Hallway": "hallway", "Office": "office"}
+#: The config behind each version of the ids: v0 the paper's noise, v1 stalling patrols.
+VERSIONS = {"v0": "{}", "v1": "{}-v1"}
 
 
 def _register() -> None:
     for title, name in MAPS.items():
-        gym_id = f"mirl/Penetrate-{title}-v0"
-        if gym_id not in gymnasium.registry:
-            gymnasium.register(
-                id=gym_id,
-                entry_point="mirl_env.envs.penetrate:PenetrateEnv",
-                vector_entry_point="mirl_env.envs.vector:PenetrateVectorEnv",
-                kwargs={"map": name},
-            )
-        pz_id = f"mirl/Patrol-{title}-v0"
-        if pz_id not in pettingzoo.parallel_registry:
-            pettingzoo.register("parallel", pz_id, "mirl_env.envs.patrol:parallel_env", kwargs={"map": name})
-        if pz_id not in pettingzoo.aec_registry:
-            pettingzoo.register("aec", pz_id, "mirl_env.envs.patrol:env", kwargs={"map": name})
+        for version, config in VERSIONS.items():
+            kwargs = {"map": config.format(name)}
+            gym_id = f"mirl/Penetrate-{title}-{version}"
+            if gym_id not in gymnasium.registry:
+                gymnasium.register(
+                    id=gym_id,
+                    entry_point="mirl_env.envs.penetrate:PenetrateEnv",
+                    vector_entry_point="mirl_env.envs.vector:PenetrateVectorEnv",
+                    kwargs=kwargs,
+                )
+            pz_id = f"mirl/Patrol-{title}-{version}"
+            if pz_id not in pettingzoo.parallel_registry:
+                pettingzoo.register("parallel", pz_id, "mirl_env.envs.patrol:parallel_env", kwargs=kwargs)
+            if pz_id not in pettingzoo.aec_registry:
+                pettingzoo.register("aec", pz_id, "mirl_env.envs.patrol:env", kwargs=kwargs)
 
 
 _register()

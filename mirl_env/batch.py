@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from mirl_env.model import NoiseSampler
 from mirl_env.world import WorldModel
 
 __all__ = ["BatchPatrol"]
@@ -55,6 +56,8 @@ class BatchPatrol:
             config's true equilibrium.
         interactions: False turns interactions off (whatever the config says).
         n_patrollers: N (default: the config's patrollers).
+        sampler: how uniforms become executed actions; default the world's execution noise
+            (``model.execution_sampler``); L's projections pass ``model.model_sampler``.
     """
 
     def __init__(
@@ -65,6 +68,7 @@ class BatchPatrol:
         profiles: Sequence[Sequence[str]] | None = None,
         interactions: bool = True,
         n_patrollers: int | None = None,
+        sampler: NoiseSampler | None = None,
     ):
         if n_worlds < 1:
             raise ValueError(f"n_worlds must be at least 1, got {n_worlds}")
@@ -85,7 +89,7 @@ class BatchPatrol:
         self.macro_length: IntArray = np.zeros((B, N), dtype=np.int64)
         self.partner: IntArray = np.full((B, N), -1, dtype=np.int64)
         self.cooldown: IntArray = np.zeros((B, len(self.pairs)), dtype=np.int64)
-        self._sampler = model.patroller_sampler
+        self._sampler = model.execution_sampler if sampler is None else sampler
         # flat views of the compiled tables, for one-gather lookups in the step
         self._n_actions = int(model.patroller.next_pose.shape[1])
         self._next_flat: IntArray = model.patroller.next_pose.reshape(-1)  # [p * A + e]

@@ -10,7 +10,7 @@ the field (``configs/x.yaml: patrollers.agents.patroller_0.weights.moved: ...``)
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -51,11 +51,25 @@ class PatrollerAgent(_Strict):
     start: tuple[int, int, int] | None = None
 
 
+class NoiseConfig(_Strict):
+    """An action-noise model: the intended action with probability ``success``, else the
+    ``failure`` mode: ``uniform`` (one of the other four actions) or ``stall`` (STOP)."""
+
+    success: float = Field(0.67, ge=0.0, le=1.0)
+    failure: Literal["uniform", "stall"] = "uniform"
+
+
 class PatrollersConfig(_Strict):
     """The patrollers' MDP: noise, discount, features, zones and each agent's true weights."""
 
-    #: Probability that an intended action happens (else one of the other four, uniformly).
+    #: The world's *execution* noise: probability that an intended action happens...
     success: float = Field(0.67, ge=0.0, le=1.0)
+    #: ...and what a failed action does: ``uniform``, one of the other four actions (the
+    #: paper's transition model: v0), or ``stall``, a STOP (v1: cyclic patrols that pause).
+    failure: Literal["uniform", "stall"] = "uniform"
+    #: L's *model* of the patrollers' noise, which its learner, projection and planner use;
+    #: null (default): the world's own execution noise (the paper assumes it known).
+    model: NoiseConfig | None = None
     #: Discount of the patrollers' own MDP, solved by value iteration for their true policies.
     discount: float = Field(0.95, gt=0.0, lt=1.0)
     #: Map characters a patroller may stand on: hallway '.' and goals 'G' always, room floor
@@ -118,8 +132,6 @@ class PatrollersConfig(_Strict):
                 raise ValueError(
                     f"agents.{name}.weights must give exactly the features; missing {missing}, unknown {extra}"
                 )
-            if name == "subject":
-                raise ValueError("'subject' is reserved for the subject agent")
         return self
 
 
@@ -201,6 +213,9 @@ class SubjectConfig(_Strict):
     detection_reward: float = -1.0
     #: L's heading at S, as N/E/S/W; by default it faces the nearest hallway cell.
     start_heading: str | None = None
+    #: The subject's agent name in the PettingZoo env (v1 configs: ``subject_0``, PettingZoo's
+    #: naming convention; v0: ``subject``).
+    name: str = Field("subject", pattern=r"^[A-Za-z][A-Za-z0-9_]*$")
 
     @field_validator("start_heading")
     @classmethod
@@ -226,6 +241,12 @@ class EnvConfig(_Strict):
     @property
     def agent_names(self) -> tuple[str, ...]:
         return tuple(self.patrollers.agents)
+
+    @model_validator(mode="after")
+    def _subject_name(self) -> EnvConfig:
+        if self.subject.name in self.patrollers.agents:
+            raise ValueError(f"subject.name {self.subject.name!r} is also a patroller's name")
+        return self
 
     @classmethod
     def from_dict(cls, data: Any, *, source: str = "<dict>") -> EnvConfig:
@@ -278,23 +299,58 @@ def _format_errors(source: str, exc: ValidationError) -> str:
     return "\n".join(lines)
 
 
-def load_config(name_or_path: str | Path) -> EnvConfig:
-    """Load a config by shipped name (``"hallway"``, ``"office"``) or from a YAML path."""
+def _config_path(name_or_path: str | Path, *, relative_to: Path | None = None) -> Path:
+    """The YAML file of a config path (relative to ``relative_to`` if given) or shipped name."""
     path = Path(name_or_path)
-    if not path.exists():
-        shipped = config_dir() / f"{name_or_path}.yaml"
-        if not shipped.exists():
-            names = sorted(p.stem for p in config_dir().glob("*.yaml"))
-            raise ConfigError(
-                f"no config file {str(name_or_path)!r} and no shipped config of that name; shipped: {names}"
-            )
-        path = shipped
+    if relative_to is not None and not path.is_absolute() and (relative_to / path).exists():
+        return relative_to / path
+    if path.exists():
+        return path
+    shipped = config_dir() / f"{name_or_path}.yaml"
+    if not shipped.exists():
+        names = sorted(p.stem for p in config_dir().glob("*.yaml"))
+        raise ConfigError(f"no config file {str(name_or_path)!r} and no shipped config of that name; shipped: {names}")
+    return shipped
+
+
+def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The config mapping in ``path``, with its ``extends`` chain merged under it."""
+    if path.resolve() in chain:
+        raise ConfigError(f"{path}: extends: a cycle ({' -> '.join(str(p) for p in (*chain, path.resolve()))})")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config must be a mapping of fields, got {type(data).__name__}")
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: extends: expected a config name or path, got {base!r}")
+    merged = _read_yaml(_config_path(base, relative_to=path.parent), (*chain, path.resolve()))
+    return _merge(merged, data)
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def load_config(name_or_path: str | Path) -> EnvConfig:
+    """Load a config by shipped name (``"hallway"``, ``"office"``) or from a YAML path.
+
+    A config may start from another with ``extends: NAME_OR_PATH`` (a shipped name, or a
+    path relative to the config's file): its fields are merged over the base's, mappings
+    key by key (``extends: hallway-v1`` then ``interaction: {equilibrium: [...]}`` changes
+    only the equilibrium)."""
+    path = _config_path(name_or_path)
+    data = _read_yaml(path)
     cfg = EnvConfig.from_dict(data, source=str(path))
     map_path = path.parent / cfg.map
     if map_path.suffix == ".txt" and map_path.exists():

@@ -30,18 +30,32 @@ __all__ = ["Motion", "NoiseSampler", "PairLookup", "action_noise", "compile_moti
 IntArray = npt.NDArray[np.int64]
 
 
-def action_noise(success: float, n_actions: int = N_ACTIONS, *, reliable_stop: bool = False) -> npt.NDArray[np.float64]:
+def action_noise(
+    success: float, n_actions: int = N_ACTIONS, *, reliable_stop: bool = False, failure: str = "uniform"
+) -> npt.NDArray[np.float64]:
     """``M[a, e]``: probability that intended action ``a`` is executed as ``e``, shape (A, A).
 
-    The intended action happens with probability ``success``; otherwise one of the other
-    ``n_actions - 1`` actions, uniformly (the paper's 0.67 / 0.33 failure model). With
-    ``reliable_stop`` a STOP always stays a STOP (the subject holding still at its vantage
-    point does not wander off).
+    The intended action happens with probability ``success``; otherwise, with ``failure``:
+
+    * ``"uniform"``: one of the other ``n_actions - 1`` actions, uniformly (the paper's
+      0.67 / 0.33 failure model, which turns a patrol into a random walk);
+    * ``"stall"``: a STOP (a robot that fails to act stays where it is, as the paper's robots
+      delayed rather than reversed).
+
+    With ``reliable_stop`` a STOP always stays a STOP (the subject holding still at its
+    vantage point does not wander off).
     """
     if not 0.0 <= success <= 1.0:
         raise ValueError(f"action success probability must be in [0, 1], got {success}")
-    M = np.full((n_actions, n_actions), (1.0 - success) / (n_actions - 1))
-    np.fill_diagonal(M, success)
+    if failure == "uniform":
+        M = np.full((n_actions, n_actions), (1.0 - success) / (n_actions - 1))
+        np.fill_diagonal(M, success)
+    elif failure == "stall":
+        M = np.zeros((n_actions, n_actions))
+        np.fill_diagonal(M, success)
+        M[:, Action.STOP] += 1.0 - success
+    else:
+        raise ValueError(f"failure must be 'uniform' or 'stall', got {failure!r}")
     if reliable_stop:
         M[Action.STOP] = 0.0
         M[Action.STOP, Action.STOP] = 1.0

@@ -64,10 +64,12 @@ class WorldModel:
         config: the validated config.
         grid_map: the map.
         patroller, subject: motion tables of each kind of robot.
-        T: patroller transitions ``T[p * A + a, p']``, CSR (P*A, P).
+        T: patroller transitions ``T[p * A + a, p']``, CSR (P*A, P), under L's *model* noise
+            (:attr:`model_noise`): what the learner, the projection and the planner assume.
         phi: reward features ``phi[p, a, k]``, (P, A, K).
         true_weights: ``true_weights[n, k]``, (N, K).
-        true_Q: ``true_Q[n, p, a]``, (N, P, A), discounted optimal action values.
+        true_Q: ``true_Q[n, p, a]``, (N, P, A), discounted optimal action values under the
+            world's *execution* noise (the patrollers plan with their own dynamics).
         true_policy: ``true_policy[n, p]``, (N, P), the greedy (value-iteration) policy.
         interaction: the corridor interaction rule (trigger table, macros, cooldown).
         detects: ``detects[p, cs]``, sparse bool (P, Cs).
@@ -101,9 +103,17 @@ class WorldModel:
         return tuple(self.config.patrollers.features)
 
     @property
-    def patroller_noise(self) -> npt.NDArray[np.float64]:
-        """``M[a, e]`` of the patrollers, (A, A): intended ``a`` executes as ``e``."""
-        return action_noise(self.config.patrollers.success)
+    def execution_noise(self) -> npt.NDArray[np.float64]:
+        """``M[a, e]``, (A, A): how the world's patrollers act (intended ``a`` executes as ``e``)."""
+        pc = self.config.patrollers
+        return action_noise(pc.success, failure=pc.failure)
+
+    @property
+    def model_noise(self) -> npt.NDArray[np.float64]:
+        """``M[a, e]``, (A, A): L's model of the patrollers' noise (``T`` is built from it):
+        the execution noise unless the config's ``patrollers.model`` says otherwise."""
+        m = self.config.patrollers.model
+        return self.execution_noise if m is None else action_noise(m.success, failure=m.failure)
 
     @property
     def subject_noise(self) -> npt.NDArray[np.float64]:
@@ -111,9 +121,14 @@ class WorldModel:
         return action_noise(self.config.subject.success, reliable_stop=True)
 
     @functools.cached_property
-    def patroller_sampler(self) -> NoiseSampler:
-        """How a uniform becomes a patroller's executed action (the world's one sampling rule)."""
-        return NoiseSampler.from_noise(self.patroller_noise)
+    def execution_sampler(self) -> NoiseSampler:
+        """How a uniform becomes a world patroller's executed action (the world's sampling rule)."""
+        return NoiseSampler.from_noise(self.execution_noise)
+
+    @functools.cached_property
+    def model_sampler(self) -> NoiseSampler:
+        """The same rule under L's model noise (what L's projections sample)."""
+        return NoiseSampler.from_noise(self.model_noise)
 
     @functools.cached_property
     def subject_sampler(self) -> NoiseSampler:
@@ -153,11 +168,13 @@ def _compile(config_json: str) -> WorldModel:
         phi = feature_table(grid_map, patroller, pc.features, pc.zones)
     except ValueError as exc:
         raise ConfigError(f"{source}: patrollers.{exc}") from None
-    T = patroller.transition_matrix(action_noise(pc.success))
+    T_world = patroller.transition_matrix(action_noise(pc.success, failure=pc.failure))
+    m = pc.model
+    T = T_world if m is None else patroller.transition_matrix(action_noise(m.success, failure=m.failure))
     weights = np.array([[a.weights[f] for f in pc.features] for a in pc.agents.values()], dtype=np.float64)
     Qs = []
-    for w in weights:
-        _, Q = value_iteration(T, phi @ w, pc.discount)
+    for w in weights:  # the patrollers plan with their own dynamics, whatever L assumes
+        _, Q = value_iteration(T_world, phi @ w, pc.discount)
         Qs.append(Q)
     true_Q = np.stack(Qs)
     true_policy = true_Q.argmax(axis=2)
@@ -269,7 +286,7 @@ class PatrolWorld:
         self._subject_cell = model.subject.pose_cell.tolist()
         self._rc_p: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.patroller.pose_rc]
         self._rc_s: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.subject.pose_rc]
-        self._p_cdf = model.patroller_sampler.rows()
+        self._p_cdf = model.execution_sampler.rows()
         self._s_cdf = model.subject_sampler.rows()
         ic = cfg.interaction
         self._interact = rule.enabled

@@ -87,7 +87,7 @@ class _Patroller:
         phi = model.phi
         obs_mask = obs.observed_states
         nxt = model.patroller.next_pose
-        M = model.patroller_noise
+        M = model.model_noise
         seen_move = obs_mask[:, None] & obs_mask[nxt]  # (P, A): executed action e keeps L's view
         self.phi_seen = phi * seen_move[:, :, None]  # (P, A_exec, K)
         self.f_obs = np.einsum("ae,sek->sak", M, self.phi_seen)  # expected seen features of intended a

@@ -1,8 +1,9 @@
 """Batch Monte Carlo projection of the patrollers: conditioning and occupancy over the batch stepper.
 
 Thousands of joint rollouts step at once through :class:`mirl_env.batch.BatchPatrol`, the
-world's own rules (noise, ``next_pose``, the interaction rule) vectorised over rollouts:
-the intended actions come from the policies L learned instead of the true ones. Each rollout may follow a different equilibrium profile, drawn from given weights (how
+world's own rules (``next_pose``, the interaction rule) vectorised over rollouts, with L's
+*model* of the patrollers' noise (the world's own by default) and the policies L learned.
+Each rollout may follow a different equilibrium profile, drawn from given weights (how
 mIRL*+Interaction mixes its candidate equilibria).
 
 Each patroller starts from a known pose at a known time (its last, or first, sighting) or,
@@ -114,7 +115,9 @@ def simulate(
         eq = np.asarray(rollout_equilibria, dtype=np.int64)
         if eq.shape != (B,) or eq.min() < 0 or eq.max() >= len(profiles):
             raise ValueError(f"rollout_equilibria must be {B} indices into the {len(profiles)} candidates")
-    batch = BatchPatrol(model, B, profiles=profiles, interactions=interactions, n_patrollers=N)
+    batch = BatchPatrol(
+        model, B, profiles=profiles, interactions=interactions, n_patrollers=N, sampler=model.model_sampler
+    )
     batch.profile[:] = eq
 
     poses = np.full((B, steps + 1, N), -1, dtype=np.int64)

@@ -32,6 +32,14 @@ MAPS = ["hallway", "office"]
 GYM_IDS = {"hallway": "mirl/Penetrate-Hallway-v0", "office": "mirl/Penetrate-Office-v0"}
 PZ_IDS = {"hallway": "mirl/Patrol-Hallway-v0", "office": "mirl/Patrol-Office-v0"}
 MIRL_GYM_IDS = sorted(i for i in gymnasium.registry if i.startswith("mirl/"))
+
+
+def _unexpected(caught: list[warnings.WarningMessage], env_id: str) -> list[str]:
+    """The warnings caught, less Gymnasium's notice that a v0 id has a newer version (which
+    it must give, and only for v0)."""
+    notice = [w for w in caught if "is out of date" in str(w.message)]
+    assert bool(notice) == env_id.endswith("-v0"), [str(w.message) for w in notice]
+    return [str(w.message) for w in caught if w not in notice]
 PATROLLER_CHARS = set(".rG")
 SUBJECT_CHARS = set(".rGS")
 PX = 16
@@ -178,7 +186,7 @@ def test_gymnasium_check_env_without_warnings(env_id: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(gymnasium.make(env_id).unwrapped)
-    assert [str(w.message) for w in caught] == []
+    assert _unexpected(caught, env_id) == []
 
 
 @pytest.mark.parametrize("env_id", MIRL_GYM_IDS)
@@ -196,7 +204,7 @@ def test_passive_checker_random_steps_without_warnings(env_id: str) -> None:
                 obs, _info = env.reset()
                 resets += 1
         env.close()
-    assert [str(w.message) for w in caught] == []
+    assert _unexpected(caught, env_id) == []
     assert resets >= 1  # random walks end episodes (detection or goal), so resets were exercised
 
 
@@ -205,7 +213,7 @@ def test_sb3_check_env_without_warnings(map_name: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(gymnasium.make(GYM_IDS[map_name]), warn=True)
-    assert [str(w.message) for w in caught] == []
+    assert _unexpected(caught, GYM_IDS[map_name]) == []
 
 
 # --- determinism ------------------------------------------------------------------------------------------

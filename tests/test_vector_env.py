@@ -371,7 +371,7 @@ def test_noise_sampler_matches_its_definition() -> None:
     """The vectorised search gives, for every uniform, the first outcome whose threshold exceeds it."""
     model = mirl_env.world_model(load_config("hallway"))
     rng = np.random.default_rng(0)
-    for sampler in (model.patroller_sampler, model.subject_sampler):
+    for sampler in (model.execution_sampler, model.subject_sampler):
         a = rng.integers(0, 5, size=(50_000, 2))
         u = rng.random((50_000, 2))
         th = sampler.thresholds[a[:500, 0], rng.integers(0, 4, size=500)]

@@ -28,8 +28,6 @@ from mirl_env.envs._common import (
 )
 from mirl_env.world import PatrolWorld, resolve_config, world_model
 
-SUBJECT = "subject"
-
 
 class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     """Patrollers and the subject robot as PettingZoo agents, acting simultaneously.
@@ -44,12 +42,18 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     ## Agents
 
-    ``patroller_0``, ``patroller_1`` (names from the config) and ``subject``.
+    ``patroller_0``, ``patroller_1`` (names from the config) and the subject, named by the
+    config's ``subject.name``: ``subject_0`` on v1 (PettingZoo's convention), ``subject`` on v0.
+
+    ## State
+
+    :meth:`state` concatenates every agent's observation; ``state_space`` is its Box.
 
     ## Action Space
 
     ``Discrete(5)`` for every agent: FORWARD, STOP, TURN_LEFT, TURN_RIGHT, TURN_AROUND.
-    A patroller's action happens with probability 0.67, else one of the other four; the
+    A patroller's action happens as the config's execution noise says (v1: else a STOP with
+    probability 0.1; v0: else one of the other four with probability 0.33); the
     subject's with ``subject.success``. ``infos[agent]["action_mask"]`` is a flat int8 mask
     (FORWARD into a wall masked).
 
@@ -84,7 +88,12 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     ## Version History
 
-    * v0: initial release.
+    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
+      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
+      the noise is the world's own; the authors' reward features (boyd2, boydright),
+      discount 0.99; PettingZoo names the subject ``subject_0``.
+    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
+      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -107,13 +116,17 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         self.model = world_model(self.config)
         self.world = PatrolWorld(self.model)
         self.patroller_names = list(self.config.agent_names)
-        self.possible_agents = [*self.patroller_names, SUBJECT]
+        self.subject_name = self.config.subject.name
+        self.possible_agents = [*self.patroller_names, self.subject_name]
         self.agents = list(self.possible_agents)
         self.render_mode = render_mode
         self._renderer = Renderer(render_mode, f"mirl: {self.config.name}")
         n = self.world.n
         self._obs_spaces: dict[str, spaces.Box] = {a: patroller_space(n) for a in self.patroller_names}
-        self._obs_spaces[SUBJECT] = subject_space(n)
+        self._obs_spaces[self.subject_name] = subject_space(n)
+        dims = sum(int(np.prod(sp.shape)) for sp in self._obs_spaces.values())
+        #: The global state's space (:meth:`state`): every agent's observation, concatenated.
+        self.state_space = spaces.Box(0.0, 1.0, shape=(dims,), dtype=np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self._np_random: np.random.Generator | None = None
         self._last_infos: dict[str, dict[str, Any]] = {}
@@ -153,12 +166,14 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         world = self.world
         before = list(world.patrollers)
         pat = [check_action(actions[a], a) for a in self.patroller_names]
-        result = world.step(pat, check_action(actions[SUBJECT], SUBJECT))
+        result = world.step(pat, check_action(actions[self.subject_name], self.subject_name))
         rewards = {
             a: world.patroller_reward(i, before[i], result.intended[i]) for i, a in enumerate(self.patroller_names)
         }
         sc = self.config.subject
-        rewards[SUBJECT] = sc.detection_reward if result.detected else sc.goal_reward if result.at_goal else 0.0
+        rewards[self.subject_name] = (
+            sc.detection_reward if result.detected else sc.goal_reward if result.at_goal else 0.0
+        )
         done = result.detected or result.at_goal
         terminations = dict.fromkeys(self.agents, done)
         truncations = dict.fromkeys(self.agents, result.truncated and not done)
@@ -172,7 +187,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     def _observations(self) -> dict[str, npt.NDArray[np.float32]]:
         obs = {a: patroller_observation(self.world, i) for i, a in enumerate(self.patroller_names)}
-        obs[SUBJECT] = subject_observation(self.world)
+        obs[self.subject_name] = subject_observation(self.world)
         return obs
 
     def _infos(self, result: Any) -> dict[str, dict[str, Any]]:
@@ -195,7 +210,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
                 "intended": None if result is None else result.intended[i],
                 "executed": None if result is None else result.executed[i],
             }
-        infos[SUBJECT] = {
+        infos[self.subject_name] = {
             "action_mask": w.model.subject.action_mask(w.subject),
             "seen": tuple(w.seen_now),
             "detected": w.detected,

@@ -29,7 +29,8 @@ class PenetrateEnv(gym.Env):
     ## Description
 
     The domain of Bogert & Doshi (AAMAS 2014). Two patrollers walk the hallways on the
-    value-iteration optimum of their true rewards, with the 0.67 / 0.33 action noise; when
+    value-iteration optimum of their true rewards, with the config's execution noise (v1: an
+    action stalls with probability 0.1; v0: the paper's 0.67 / 0.33 uniform noise); when
     they meet head-on in a corridor they follow the world's equilibrium of the corridor
     game for up to 3 steps. L starts at its vantage point ``S``, from which it sees only
     part of the building, and must reach a goal ``G`` without being detected. Waiting at
@@ -74,7 +75,7 @@ class PenetrateEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("mirl/Penetrate-Hallway-v0", observability=0.3)``
+    ``gymnasium.make("mirl/Penetrate-Hallway-v1", observability=0.3)``
 
     * ``map``: a shipped config/map name (``"hallway"``, ``"office"``);
     * ``config``: a config name, YAML path or :class:`~mirl_env.config.EnvConfig` (overrides ``map``);
@@ -84,7 +85,12 @@ class PenetrateEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial release.
+    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
+      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
+      the noise is the world's own; the authors' reward features (boyd2, boydright),
+      discount 0.99; PettingZoo names the subject ``subject_0``.
+    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
+      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
     """
 
     metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": RENDER_FPS}  # noqa: RUF012

@@ -102,7 +102,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     ## Arguments
 
-    ``gymnasium.make_vec("mirl/Penetrate-Hallway-v0", num_envs=1024,
+    ``gymnasium.make_vec("mirl/Penetrate-Hallway-v1", num_envs=1024,
     vectorization_mode="vector_entry_point", observability=0.3)``
 
     * ``num_envs``: the number of sub-envs;
@@ -114,7 +114,12 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     ## Version History
 
-    * v0: initial release.
+    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
+      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
+      the noise is the world's own; the authors' reward features (boyd2, boydright),
+      discount 0.99; PettingZoo names the subject ``subject_0``.
+    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
+      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
