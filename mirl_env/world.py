@@ -135,6 +135,12 @@ class WorldModel:
         """How a uniform becomes the subject's executed action."""
         return NoiseSampler.from_noise(self.subject_noise)
 
+    def start_pose(self, u: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """The random start pose a uniform ``u`` in [0, 1) picks (any shape): one of the
+        hallway poses, ``patrol_start_poses[int(u * M)]`` (the rule of both steppers)."""
+        M = len(self.patrol_start_poses)
+        return self.patrol_start_poses[(np.asarray(u) * M).astype(np.int64)]
+
     def visible(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
         """``visible[row, col]``, (H, W): where L sees a patroller at this observability."""
         if observability not in self._visible_cache:
@@ -330,7 +336,7 @@ class PatrolWorld:
                 if start is not None:
                     poses.append(m.patroller.pose(*start))
                 else:
-                    poses.append(int(m.patrol_start_poses[int(self._uniform() * len(m.patrol_start_poses))]))
+                    poses.append(int(m.start_pose(self._uniform())))
         else:
             poses = [int(p) for p in patroller_poses]
         self.patrollers: list[int] = poses

@@ -191,7 +191,6 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         self._never_t = -(T + 1)  # last_t of a patroller never seen: its age is always T
         self._goal_reward = float(cfg.subject.goal_reward)
         self._detection_reward = float(cfg.subject.detection_reward)
-        self._start_poses: IntArray = model.patrol_start_poses
         starts = [cfg.patrollers.agents[a].start for a in cfg.agent_names]
         self._fixed = np.array([s is not None for s in starts])
         self._fixed_pose = np.array([model.patroller.pose(*s) if s is not None else -1 for s in starts], dtype=np.int64)
@@ -239,8 +238,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     def _reset_worlds(self, worlds: IntArray, u: npt.NDArray[np.float64]) -> None:
         """Start new episodes in ``worlds`` (indices), patroller start poses from ``u[k, i]``."""
-        M = len(self._start_poses)
-        poses = self._start_poses[(u * M).astype(np.int64)]
+        poses = self.model.start_pose(u)
         poses = np.where(self._fixed, self._fixed_pose, poses)
         patrol = self._patrol
         patrol.poses[worlds] = poses
