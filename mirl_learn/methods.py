@@ -6,6 +6,11 @@
   mIRL*+Interaction (Sec. 3.2-3.3).
 * ``random``: the lower bound; it ignores the observations and leaves at a random time along
   the shortest path.
+* ``clairvoyant``: the bound on any subject; it knows the episode's realised future (the
+  patrollers' trajectories and the outcomes of its own noisy actions, handed over by
+  :meth:`~mirl_learn.subject.SubjectPolicy.foresee`), needs no observation and follows the
+  earliest-arriving undetected route (:func:`mirl_learn.clairvoyant.undetected_route`); it
+  succeeds exactly when the episode admits one (the trial's ``bound``).
 * ``rl``: a stable-baselines3 agent trained by ``mirl train-rl``, acting on the gym env's
   observation (:class:`mirl_learn.rl.policy.RLPolicy`). It registers itself when
   :mod:`mirl_learn.rl` is imported; this registry imports it on the first lookup of ``rl``
@@ -17,6 +22,7 @@ Add your own with :func:`register_method`.
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -25,6 +31,7 @@ import numpy as np
 
 from mirl_env.constants import Action
 from mirl_env.world import WorldModel
+from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
 from mirl_learn.mirl import mirl_interaction, mirl_star
@@ -35,6 +42,7 @@ from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectVi
 
 __all__ = [
     "PLUGINS",
+    "Clairvoyant",
     "KnownPolicy",
     "MIRLInteraction",
     "MIRLStar",
@@ -157,3 +165,56 @@ class MIRLInteraction(PlanningPolicy):
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_interaction(model, obs, **self.options)
+
+
+@register_method("clairvoyant")
+class Clairvoyant(SubjectPolicy):
+    """The bound: knows the episode's realised future and follows the earliest undetected
+    route to a goal in it from t = 0 (none: it holds still at S). It ignores the settings
+    (it needs no observation) and learns nothing; its report's plan value is 1 with a route,
+    0 without."""
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        self._future: EpisodeFuture | None = None
+        self.route: Route | None = None
+        self._seconds = 0.0
+
+    def foresee(self, future: EpisodeFuture) -> None:
+        self._future = future
+
+    def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
+        if self._future is None:
+            raise UsageError(
+                "method 'clairvoyant' needs the episode's future before each episode (SubjectPolicy.foresee); "
+                "run it through mirl_learn.trial.run_trial"
+            )
+        t0 = time.perf_counter()
+        self.route = undetected_route(view.model, self._future, pose=view.pose, t0=view.t)
+        self._rc = view.model.subject.pose_rc
+        self._seconds = time.perf_counter() - t0
+        self._future = None  # one future, one episode
+
+    def act(self, view: SubjectView) -> int:
+        route = self.route
+        if route is None:
+            return int(Action.STOP)
+        k = view.t - route.t0
+        if not 0 <= k < len(route.actions) or route.poses[k] != view.pose:
+            raise RuntimeError(
+                f"the episode left its foreseen future at t={view.t}: L is at pose {view.pose}, "
+                f"the route expected {route.poses[k] if 0 <= k < len(route.poses) else 'none'}"
+            )
+        return route.actions[k]
+
+    def report(self) -> Report:
+        route = self.route
+        notes = () if route is not None else ("no undetected route in this episode",)
+        return Report(plan_seconds=self._seconds, plan_value=float(route is not None), notes=notes)
+
+    def overlay(self, t: int) -> dict[str, Any]:
+        """The route's cells from time ``t`` on."""
+        if self.route is None:
+            return {}
+        k = max(t - self.route.t0, 0)
+        return {"plan": [(int(self._rc[p, 0]), int(self._rc[p, 1])) for p in self.route.poses[k:]]}

@@ -13,7 +13,14 @@ if TYPE_CHECKING:
     from mirl_env.world import WorldModel
     from mirl_learn.learned import Learned
 
-__all__ = ["behaviour_accuracy", "near_optimal_agreement", "policy_agreement", "summarise", "wilson"]
+__all__ = [
+    "behaviour_accuracy",
+    "equilibrium_identification",
+    "near_optimal_agreement",
+    "policy_agreement",
+    "summarise",
+    "wilson",
+]
 
 
 def _select(n: int, states: npt.ArrayLike | None, weights: npt.ArrayLike | None) -> npt.NDArray[np.float64]:
@@ -101,6 +108,23 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     out = {name: float(agree[n] / total[n]) for n, name in enumerate(model.agents)}
     out["joint"] = float(agree.sum() / total.sum())
     return out
+
+
+def equilibrium_identification(model: WorldModel, learned: Learned) -> tuple[bool, float] | None:
+    """Whether the most weighted candidate equilibrium is the world's true profile, and the
+    entropy (nats) of the candidates' weights; None for a model without candidates.
+
+    Apart from :func:`behaviour_accuracy`, which mixes it with the policies: a learner that
+    names the truth with weights (0.21, 0.2, 0.2, 0.2, 0.19) identifies it by a hair
+    (entropy near log 5 = 1.61), one with (0.96, 0.01, ...) by a margin.
+    """
+    if not learned.interactions or not len(learned.equilibria):
+        return None
+    w = np.asarray(learned.equilibrium_weights, dtype=np.float64)
+    w = w / w.sum()
+    nz = w[w > 0]
+    entropy = float(-(nz * np.log(nz)).sum())
+    return learned.equilibrium == tuple(model.config.interaction.equilibrium), entropy
 
 
 def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

@@ -7,13 +7,17 @@
   methods, with 95% Wilson intervals (7c draws one line per episode limit when a sweep
   varies ``max_steps``);
 * ``summary.md``: success rates with intervals per map, method and observability, and per
-  observation time and episode limit (with timeouts), and the paired t-test of accuracy (mIRL*+Interaction against mIRL* on the same episodes) per map.
+  observation time and episode limit (with timeouts), each beside the bound's rate over the
+  same episodes (the share that admits an undetected route: what ``clairvoyant`` reaches),
+  and the paired t-test of accuracy (mIRL*+Interaction against mIRL* on the same episodes) per map.
 
 Each figure is written as PNG and SVG into the results directory, atomically.
 """
 
 from __future__ import annotations
 
+import hashlib
+import re
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,8 +33,14 @@ from mirl_learn.results import read_results
 
 __all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
 
-METHODS = ["known-policy", "mirl-interaction", "mirl", "random"]
-LABELS = {"known-policy": "KnownPolicy", "mirl-interaction": "mIRL*+Interaction", "mirl": "mIRL*", "random": "Random"}
+METHODS = ["known-policy", "mirl-interaction", "mirl", "random", "clairvoyant"]
+LABELS = {
+    "known-policy": "KnownPolicy",
+    "mirl-interaction": "mIRL*+Interaction",
+    "mirl": "mIRL*",
+    "random": "Random",
+    "clairvoyant": "Clairvoyant",
+}
 
 
 def _f(value: str) -> float | None:
@@ -63,10 +73,26 @@ def paired_accuracy_test(rows: Sequence[dict[str, str]], config: str) -> dict[st
     }
 
 
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,199}")
+
+
+def file_stem(name: str) -> str:
+    """``name`` (e.g. ``fig6-accuracy-{config}``, the config as the table gives it) as a file
+    name that stays inside the results directory: unchanged when it is a plain name (letters,
+    digits, ``.``, ``_``, ``-``; no ``..``), else with every other run of characters (a path
+    separator above all) as ``_`` and a hash of the whole name added, so two names stay two files."""
+    if _PLAIN_NAME.fullmatch(name) and ".." not in name:
+        return name
+    plain = re.sub(r"[^A-Za-z0-9._-]+", "_", name).replace("..", "_").strip("._-")[:120] or "figure"
+    return f"{plain}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
+
+
 def _save(fig: Any, directory: Path, name: str) -> list[Path]:
     out = []
     for ext in ("png", "svg"):
-        path = directory / f"{name}.{ext}"
+        path = directory / f"{file_stem(name)}.{ext}"
+        if path.parent != directory:  # pragma: no cover - file_stem has no separators
+            raise RuntimeError(f"figure {name!r} would be written outside {directory}")
         with atomic_open(path) as fh:
             fig.savefig(fh, format=ext, dpi=120, bbox_inches="tight")
         out.append(path)
@@ -133,7 +159,7 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
     directory = Path(directory)
     rows = _ok(read_results(directory))
     if not rows:
-        raise UsageError(f"{directory / 'results.csv'} has no successful trials to plot")
+        raise UsageError(f"{directory} has no successful trials to plot")
     written: list[Path] = []
     configs = sorted({r["config"] for r in rows})
     for config in configs:
@@ -204,13 +230,19 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
 
 def _cells(g: list[dict[str, str]], rate: str) -> str:
     """The table cells of one group: trials, success with its interval, the ``rate``
-    column's share, mean accuracy."""
+    column's share, mean accuracy, and the bound's rate with its interval over the group's
+    episodes that record it ("-" in tables from before the column)."""
     s = sum(int(r["success"]) for r in g)
     lo, hi = wilson(s, len(g))
     share = sum(int(r[rate]) for r in g) / len(g)
     accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
     acc = f"{np.mean(accs):.3f}" if accs else "-"
-    return f"{len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {share:.3f} | {acc} |"
+    bounds = [int(b) for r in g if (b := _f(r.get("bound", ""))) is not None]
+    bound = "- | -"
+    if bounds:
+        b_lo, b_hi = wilson(sum(bounds), len(bounds))
+        bound = f"{sum(bounds) / len(bounds):.3f} | [{b_lo:.3f}, {b_hi:.3f}]"
+    return f"{len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {share:.3f} | {acc} | {bound} |"
 
 
 def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
@@ -220,8 +252,11 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
         lines += [
             f"## {config}",
             "",
-            "| method | observability | trials | success | 95% interval | detected | mean accuracy |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            "Bound: the share of the same episodes that admit an undetected route from S at t = 0 "
+            "(what the clairvoyant reaches).",
+            "",
+            "| method | observability | trials | success | 95% interval | detected | mean accuracy | bound | 95% interval |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         keys = sorted(
             {(r["method"], r["observability"]) for r in sub},
@@ -234,8 +269,9 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
             "",
             "By observation time (the episode limit counts the observation steps too):",
             "",
-            "| method | observation steps | episode limit | trials | success | 95% interval | timed out | mean accuracy |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| method | observation steps | episode limit | trials | success | 95% interval | timed out "
+            "| mean accuracy | bound | 95% interval |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         tkeys = sorted(
             {(r["method"], r["observe_steps"], r.get("max_steps", "")) for r in sub},

@@ -2,6 +2,9 @@
 
 A method is a :class:`SubjectPolicy`. For each episode the trial calls
 
+* ``foresee(future)`` once, before the episode, with its realised future
+  (:class:`~mirl_learn.clairvoyant.EpisodeFuture`: the patrollers' trajectories and the
+  outcomes of L's noisy actions); every method but the ``clairvoyant`` bound ignores it;
 * ``reset(view, rng=..., settings=...)`` once, at t = 0, with L's first :class:`SubjectView`,
   its own random generator and the trial's :class:`SubjectSettings`;
 * ``act(view) -> action`` at every step, t = 0, 1, ..., until the episode ends;
@@ -14,7 +17,8 @@ turns the running world into views: L's own pose, the time, the sightings so far
 visible cells, the gym env's observation and action mask, and the compiled
 :class:`~mirl_env.world.WorldModel` (L knows the map, the kinematics and the detection
 rule). No :class:`~mirl_env.world.PatrolWorld` reaches a method, so no patroller's true
-pose does either. (The compiled model also holds the patrollers' true rewards and
+pose does either, but for the future ``foresee`` hands over, which only the clairvoyant
+bound reads. (The compiled model also holds the patrollers' true rewards and
 policies; only the known-policy upper bound reads them, by definition.)
 
 A minimal policy of your own (register it with :func:`mirl_learn.methods.register_method`)::
@@ -40,6 +44,7 @@ import numpy.typing as npt
 from mirl_env.constants import Action
 from mirl_env.envs import subject_observation
 from mirl_env.world import PatrolWorld, WorldModel
+from mirl_learn.clairvoyant import EpisodeFuture
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
 
@@ -165,6 +170,10 @@ class SubjectPolicy:
     def option_names(cls) -> list[str]:
         """The options this method takes."""
         return []
+
+    def foresee(self, future: EpisodeFuture) -> None:
+        """The episode's realised future, handed over before :meth:`reset` (default: ignored;
+        only the ``clairvoyant`` bound reads it)."""
 
     def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
         """Start an episode at ``view`` (t = 0). ``rng`` is L's own randomness."""

@@ -6,7 +6,10 @@ instance), driven by :class:`~mirl_learn.subject.SubjectDriver`: it sees only wh
 observation). The trial's evaluation reads the ground truth separately: the outcome, the
 go time (the first step at which L did not STOP), the learned behaviour accuracy of the
 model the policy reports (none for a method that learned nothing) and how well its
-projection predicted the patrollers' true cells.
+projection predicted the patrollers' true cells. Before the episode the trial replays its
+realised future (:func:`~mirl_learn.clairvoyant.realised_future`), hands it to the method
+(``foresee``: only the ``clairvoyant`` bound reads it) and records whether the episode
+admits an undetected route at all (``bound``, ``bound_steps``).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from mirl_env.config import EnvConfig
 from mirl_env.render import write_gif
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
+from mirl_learn.clairvoyant import realised_future, undetected_route
 from mirl_learn.methods import get_method
 from mirl_learn.metrics import behaviour_accuracy
 from mirl_learn.seeds import trial_seeds
@@ -32,7 +36,9 @@ __all__ = ["TrialResult", "run_trial"]
 
 @dataclass
 class TrialResult:
-    """What one trial did and how well. ``lba`` is None for methods that learn nothing."""
+    """What one trial did and how well. ``lba`` is None for methods that learn nothing.
+    ``bound``: whether the episode admits an undetected route from L's start at t = 0 (what
+    the ``clairvoyant`` method achieves); ``bound_steps``: its earliest arrival time, else None."""
 
     config: str
     agents: tuple[str, ...]
@@ -50,6 +56,8 @@ class TrialResult:
     prediction: list[float] | None
     timings: dict[str, float]
     plan_value: float | None
+    bound: bool
+    bound_steps: int | None
     notes: list[str] = field(default_factory=list)
     log: str | None = None
     gif: str | None = None
@@ -87,6 +95,8 @@ class TrialResult:
             "equilibrium": None if self.equilibrium is None else list(self.equilibrium),
             "prediction": self.prediction,
             "plan_value": self.plan_value,
+            "bound": self.bound,
+            "bound_steps": self.bound_steps,
             "timings": {k: round(v, 4) for k, v in self.timings.items()},
             "notes": self.notes,
             "log": self.log,
@@ -126,6 +136,11 @@ def run_trial(
     policy = get_method(method, **(method_options or {})) if isinstance(method, str) else method
     settings = SubjectSettings.from_options(observe_steps, agent_options)
     episode_seed, rng = trial_seeds(seed)
+    t_bound = time.perf_counter()
+    future = realised_future(model, episode_seed)
+    bound = undetected_route(model, future)
+    bound_s = time.perf_counter() - t_bound
+    policy.foresee(future)
     driver = SubjectDriver(model, policy, rng=rng, settings=settings)
     truth: list[list[int]] = []
 
@@ -164,8 +179,10 @@ def run_trial(
         lba=None if learned is None else behaviour_accuracy(model, learned),
         equilibrium=None if learned is None else learned.equilibrium,
         prediction=_prediction(model, report, truth),
-        timings={"learn_s": report.learn_seconds, "plan_s": report.plan_seconds, "total_s": total},
+        timings={"learn_s": report.learn_seconds, "plan_s": report.plan_seconds, "total_s": total, "bound_s": bound_s},
         plan_value=report.plan_value,
+        bound=bound is not None,
+        bound_steps=None if bound is None else bound.arrival,
         notes=list(report.notes),
         log=None if summary.log_path is None else str(summary.log_path),
         gif=gif,

@@ -243,6 +243,9 @@ def test_config_with_invalid_field(tmp_path: Path, capsys: pytest.CaptureFixture
         (["record", "--seed", "-5", "--out", "OUT"], "seed"),
         (["frobnicate"], "frobnicate"),
         ([], "COMMAND"),
+        (["sweep", "spec.yaml", "--out", "OUT", "--workers", "100000"], "at most 256 workers"),
+        (["sweep", "export", "OUT", "--format", "xlsx"], "invalid choice: 'xlsx'"),
+        (["sweep", "import", "x.csv"], "--out"),
     ],
 )
 def test_argparse_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str) -> None:
@@ -308,25 +311,59 @@ def test_config_with_relative_map_path_works(
         (["penetrate", "--method", "rl", "--model", "MISSING"], "is MISSING a directory written by `mirl train-rl`?"),
         (["fit", "MISSING"], "No such file"),
         (["fit", "DIR"], "Is a directory"),
-        (["plot", "MISSING"], "No such file"),
+        (["plot", "MISSING"], "no such results directory"),
         (["plot", "EMPTY"], "has no successful trials"),
+        (["plot", "DIR"], "no results store (results.sqlite) and no results.csv"),
+        (["plot", "FILE"], "a file; give a sweep's results directory"),
+        (["plot", "FOREIGN"], "not a results table of `mirl sweep` (unknown columns ['name', 'score']"),
+        (["plot", "TORN"], "results.csv, line 3: not valid CSV"),
+        (["plot", "GARBAGE"], "results.sqlite: file is not a database"),
         (["sweep", "MISSING", "--out", "OUT"], "no such sweep spec"),
+        (["sweep", "DIR", "--out", "OUT"], "a directory, not a sweep spec"),
+        (["sweep", "HUGE", "--out", "OUT"], "runs_per_point 1000000000 x 2 points = 2000000000 trials"),
+        (["sweep", "SPEC", "--out", "FILE"], "--out must be a directory"),
+        (
+            ["sweep", "SPEC", "--out", "OUT", "--runs-per-point", "99999999"],
+            "--runs-per-point: runs_per_point 99999999",
+        ),
+        (["sweep", "export", "MISSING"], "no such results directory"),
+        (["sweep", "export", "EMPTY", "--format", "parquet"], "--format parquet needs pyarrow"),
+        (["sweep", "import", "MISSING", "--out", "OUT"], "no such results table"),
+        (["sweep", "import", "TORN_CSV", "--out", "OUT"], "line 3: not valid CSV"),
         (["record", "--out", "FILE", "--episodes", "1"], "File exists"),
     ],
 )
 def test_user_errors_are_one_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
 ) -> None:
-    (tmp_path / "dir").mkdir()
-    (tmp_path / "empty").mkdir()
-    (tmp_path / "empty" / "results.csv").write_text("trial_id,outcome,error\n")
+    from mirl_learn.results import result_columns
+
+    header = ",".join(result_columns(["patroller_0", "patroller_1"]))
+    for name in ("dir", "empty", "foreign", "torn", "garbage"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "empty" / "results.csv").write_text(header + "\n")
+    (tmp_path / "foreign" / "results.csv").write_text("name,score\nalice,3\n")
+    docs = Path(__file__).resolve().parents[1] / "docs" / "results" / "time-limit-hallway-40" / "results.csv"
+    good = docs.read_text(encoding="utf-8").splitlines(keepends=True)
+    (tmp_path / "torn" / "results.csv").write_text("".join([*good[:2], 'b,"hallway,x\n', *good[2:5]]))
+    (tmp_path / "garbage" / "results.sqlite").write_text("not a database\n" * 100)
     (tmp_path / "file").write_text("not a directory\n")
+    spec = "name: s\nruns_per_point: 1\nfactors: {config: [hallway], method: [random, known-policy], "
+    spec += "observability: [0.3], observe_steps: [10]}\n"
+    (tmp_path / "spec.yaml").write_text(spec)
+    (tmp_path / "huge.yaml").write_text(spec.replace("runs_per_point: 1", "runs_per_point: 1000000000"))
     paths = {
         "MISSING": tmp_path / "missing",
         "DIR": tmp_path / "dir",
         "EMPTY": tmp_path / "empty",
+        "FOREIGN": tmp_path / "foreign",
+        "TORN": tmp_path / "torn",
+        "TORN_CSV": tmp_path / "torn" / "results.csv",
+        "GARBAGE": tmp_path / "garbage",
         "FILE": tmp_path / "file",
         "OUT": tmp_path / "o",
+        "SPEC": tmp_path / "spec.yaml",
+        "HUGE": tmp_path / "huge.yaml",
     }
     argv = [str(paths[a]) if a in paths else a for a in argv]
     needle = needle.replace("MISSING", str(paths["MISSING"]))
@@ -334,11 +371,46 @@ def test_user_errors_are_one_line_and_exit_2(
         argv += ["--out", str(tmp_path / "p"), "--no-gif"]
     code, stdout, err = run(capsys, *argv)
     assert code == 2
-    assert err.startswith(f"mirl {argv[0]}: error: ")
+    command = " ".join(argv[:2]) if argv[1] in ("export", "import") else argv[0]
+    assert err.startswith(f"mirl {command}: error: ")
     assert err.count("\n") == 1, err  # one line
     assert needle in err
     assert "Traceback" not in err
     assert not stdout.strip()
+    assert not (tmp_path / "o").exists()  # refused before any work
+
+
+def test_sweep_export_import_and_plot_from_the_store(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    source = Path(__file__).resolve().parents[1] / "docs" / "results" / "time-limit-hallway-40" / "results.csv"
+    out = tmp_path / "store"
+    code, stdout, err = run(capsys, "sweep", "import", str(source), "--out", str(out))
+    assert code == 0, err
+    assert f"720 row(s) of {source} imported into {out / 'results.sqlite'}" in stdout
+    code, stdout, err = run(capsys, "sweep", "export", str(out), "--format", "csv")
+    assert code == 0, err
+    assert (out / "results.csv").read_bytes() == source.read_bytes()
+    (out / "results.csv").unlink()  # the figures come from the store
+    code, stdout, err = run(capsys, "plot", str(out))
+    assert code == 0, err
+    assert (out / "fig7c-success-vs-time-hallway.png").is_file()
+    assert "| mIRL*+Interaction | 50 | 400 | 40 |" in (out / "summary.md").read_text()
+
+
+def test_plot_writes_only_inside_its_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A config value such as ../../x.yaml in a table names figures inside the directory, one file each."""
+    source = Path(__file__).resolve().parents[1] / "docs" / "results" / "time-limit-hallway-40" / "results.csv"
+    lines = source.read_text(encoding="utf-8").splitlines(keepends=True)
+    evil = [lines[0], *(line.replace(",hallway,", ",../../x.yaml,", 1) for line in lines[1:])]
+    out = tmp_path / "a" / "b" / "sweep"
+    out.mkdir(parents=True)
+    (out / "results.csv").write_text("".join(evil), encoding="utf-8")
+    code, _, err = run(capsys, "plot", str(out))
+    assert code == 0, err
+    outside = [p for p in tmp_path.rglob("*") if p.is_file() and p.parent != out]
+    assert outside == []
+    figures = sorted(p.name for p in out.glob("*.png"))
+    assert len(figures) == 4  # four figures, four files: none overwrote another
+    assert all(name.startswith("fig") and "x.yaml" in name for name in figures)
 
 
 def test_an_internal_error_raises_with_its_traceback(

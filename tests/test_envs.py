@@ -40,6 +40,8 @@ def _unexpected(caught: list[warnings.WarningMessage], env_id: str) -> list[str]
     notice = [w for w in caught if "is out of date" in str(w.message)]
     assert bool(notice) == env_id.endswith("-v0"), [str(w.message) for w in notice]
     return [str(w.message) for w in caught if w not in notice]
+
+
 PATROLLER_CHARS = set(".rG")
 SUBJECT_CHARS = set(".rGS")
 PX = 16

@@ -119,6 +119,101 @@ def test_read_env_json_says_what_is_missing(tmp_path: Path) -> None:
         read_env_json(tmp_path)
 
 
+# --- untrusted model files ---------------------------------------------------------------------------------
+
+
+class _Payload:
+    """Unpickling this runs code: it writes ``marker``."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return (exec, (f"open({str(self.marker)!r}, 'w').write('code ran')",))
+
+
+def _crafted_model(tmp_path: Path, entry: str) -> tuple[Path, Path]:
+    """An untrained PPO saved by SB3 whose data entry ``entry`` is a pickle that runs code,
+    with the env.json of a training run; returns (its directory, the payload's marker file)."""
+    import base64
+    import pickle
+    import zipfile
+
+    from stable_baselines3 import PPO
+
+    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, identity
+
+    env = gym.make(HALLWAY, observability=OBS)
+    out = tmp_path / "model"
+    out.mkdir()
+    PPO("MlpPolicy", env, n_steps=64, device="cpu").save(out / "model.zip")
+    marker = tmp_path / "marker"
+    with zipfile.ZipFile(out / "model.zip") as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    data = json.loads(members["data"])
+    payload = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
+    data[entry] = {":type:": "<class 'abc.ABCMeta'>", ":serialized:": payload}
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(out / "model.zip", "w") as z:
+        for name, content in members.items():
+            z.writestr(name, content)
+    meta = {"format": ENV_JSON_FORMAT, "env_id": HALLWAY, "algo": "ppo", **identity(env.unwrapped.model)}  # type: ignore[attr-defined]
+    (out / "env.json").write_text(json.dumps(meta))
+    return out, marker
+
+
+def test_a_model_file_is_loaded_without_unpickling_it(sb3: None, tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    out, marker = _crafted_model(tmp_path, "policy_class")
+    with pytest.raises(Exception):  # noqa: B017, PT011 - what fails after the payload ran does not matter
+        PPO.load(out / "model.zip", device="cpu")
+    assert marker.read_text() == "code ran", "the crafted file should run code under a plain SB3 load"
+    marker.unlink()
+    model = load_rl(out, gym.make(HALLWAY, observability=OBS))
+    assert not marker.exists()
+    action, _ = model.predict(np.zeros(25, dtype=np.float32), deterministic=True)
+    assert 0 <= int(action) < 5
+    # the rl method loads the same way
+    policy = get_method("rl", model=str(out))
+    run_trial("hallway", policy, observability=OBS, observe_steps=5, seed=0)
+    assert not marker.exists()
+
+
+def test_a_model_file_with_an_unknown_pickled_entry_is_refused(sb3: None, tmp_path: Path) -> None:
+    out, marker = _crafted_model(tmp_path, "surprise")
+    with pytest.raises(UsageError, match=r"data entries \['surprise'\] would have to be unpickled"):
+        load_rl(out, gym.make(HALLWAY, observability=OBS))
+    assert not marker.exists()
+    (out / "model.zip").write_bytes(b"not a zip")
+    with pytest.raises(UsageError, match="not a readable zip file"):
+        load_rl(out, gym.make(HALLWAY, observability=OBS))
+
+
+def test_cli_train_rl_bad_env_and_algo_kwargs_are_one_line(
+    sb3: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cases = [
+        (["--env", "CartPole-v1"], "not one of mirl's Gymnasium ids 'CartPole-v1'"),
+        (["--env", "os:mirl/Penetrate-Hallway-v0"], "not one of mirl's Gymnasium ids"),
+        (["--algo-kwargs", '{"learning_rate": "fast"}'], '--algo-kwargs {"learning_rate": "fast"}: ppo refused them'),
+        (["--algo-kwargs", '{"batch_size": 0}'], "ppo refused them (AssertionError: `batch_size` must be greater"),
+        (["--env-kwargs", '{"nope": 1}'], "unknown override 'nope'"),
+    ]
+    for extra, message in cases:
+        code = main(["train-rl", "--timesteps", "10", "--out", str(tmp_path / "x"), "--quiet", *extra])
+        err = capsys.readouterr().err
+        assert code == 2, (extra, err)
+        lines = [line for line in err.splitlines() if "deprecat" not in line.lower() and "warn" not in line.lower()]
+        assert len(lines) == 1, err
+        assert message in lines[0]
+        assert not (tmp_path / "x").exists()
+    for bad in ('{"n_steps": NaN}', '{"n_steps": 1e400}'):
+        with pytest.raises(SystemExit):
+            main(["train-rl", "--out", str(tmp_path / "x"), "--algo-kwargs", bad])
+        assert "expected a JSON object" in capsys.readouterr().err
+
+
 def test_goal_shaping_is_a_potential_difference() -> None:
     """With gamma = 1 the shaped return telescopes: raw return + Phi(last) - Phi(first)."""
     from mirl_learn.rl import GoalShaping

@@ -45,11 +45,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mirl`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     from mirl_learn.cli.parser import build_parser
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) > 1 and argv[0] == "sweep" and argv[1] in ("export", "import"):
+        argv = [f"sweep-{argv[1]}", *argv[2:]]  # `mirl sweep export|import ...`: their own parsers
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except USER_ERRORS as exc:
-        print(f"mirl {args.command}: error: {exc}", file=sys.stderr)
+        message = " ".join(str(exc).splitlines())  # one line, whatever the error's own layout
+        print(f"mirl {args.command}: error: {message}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `mirl demo --ascii | head`
         sys.stderr.close()

@@ -19,7 +19,17 @@ from mirl_learn.errors import UsageError
 from mirl_learn.paths import shortest_path_policy, walk
 from mirl_learn.seeds import evaluation_seed, record_seed
 
-__all__ = ["cmd_demo", "cmd_fit", "cmd_penetrate", "cmd_plot", "cmd_record", "cmd_sweep", "cmd_train_rl"]
+__all__ = [
+    "cmd_demo",
+    "cmd_fit",
+    "cmd_penetrate",
+    "cmd_plot",
+    "cmd_record",
+    "cmd_sweep",
+    "cmd_sweep_export",
+    "cmd_sweep_import",
+    "cmd_train_rl",
+]
 
 
 def _config(args: argparse.Namespace) -> EnvConfig:
@@ -159,15 +169,39 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from mirl_learn.sweep import load_spec, run_sweep
+    from mirl_learn.sweep import load_spec, run_sweep, with_runs_per_point
 
     spec = load_spec(args.spec)
     if args.runs_per_point is not None:  # a prefix of the full sweep: the same trials, ids and seeds
-        spec = spec.model_copy(update={"runs_per_point": args.runs_per_point})
+        spec = with_runs_per_point(spec, args.runs_per_point)
     counts = run_sweep(
-        spec, args.out, backend=args.backend, workers=args.workers, address=args.address, progress=not args.quiet
+        spec,
+        args.out,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.quiet,
+        retry=not args.no_retry,
+        force_identity=args.force_identity,
     )
     print(reports.sweep(spec.name, counts, args.out))
+    return 0
+
+
+def cmd_sweep_export(args: argparse.Namespace) -> int:
+    from mirl_learn.sweep import export_results
+
+    out = export_results(args.dir, args.out, format=args.format)
+    print(f"mirl sweep export: {out['rows']} row(s) of {args.dir} written to {out['path']}")
+    return 0
+
+
+def cmd_sweep_import(args: argparse.Namespace) -> int:
+    from mirl_learn.results import import_results
+
+    out = import_results(args.csv, args.out)
+    torn = f" (line {out['torn']}, cut short without its newline, left out)" if out["torn"] else ""
+    print(f"mirl sweep import: {out['rows']} row(s) of {args.csv} imported into {out['store']}{torn}")
     return 0
 
 

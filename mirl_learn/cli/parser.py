@@ -14,6 +14,8 @@ from mirl_learn.cli.commands import (
     cmd_plot,
     cmd_record,
     cmd_sweep,
+    cmd_sweep_export,
+    cmd_sweep_import,
     cmd_train_rl,
 )
 
@@ -47,6 +49,17 @@ def _positive(text: str) -> int:
     return v
 
 
+#: The most worker processes a sweep starts.
+MAX_WORKERS = 256
+
+
+def _workers(text: str) -> int:
+    v = _positive(text)
+    if v > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"at most {MAX_WORKERS} workers, got {v}")
+    return v
+
+
 def _shaping(text: str) -> float:
     try:
         v = float(text)
@@ -67,10 +80,23 @@ def _fps(text: str) -> float:
     return v
 
 
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not allowed")
+
+
+def _finite(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise ValueError(f"{text} overflows a float")
+    return v
+
+
 def _json_object(text: str) -> dict:
+    if len(text) > 100_000:
+        raise argparse.ArgumentTypeError(f"expected a JSON object of at most 100000 characters, got {len(text)}")
     try:
-        v = json.loads(text)
-    except json.JSONDecodeError as exc:
+        v = json.loads(text, parse_constant=_no_constant, parse_float=_finite)
+    except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({exc})") from None
     if not isinstance(v, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"ent_coef\": 0.01}}', got {text!r}")
@@ -119,11 +145,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fit)
 
-    p = sub.add_parser("sweep", help="run a sweep spec's trials (resumable) into DIR/results.csv")
+    p = sub.add_parser(
+        "sweep",
+        help="run a sweep spec's trials into DIR/results.sqlite (resumable; processes can share one DIR); "
+        "`mirl sweep export DIR` / `mirl sweep import CSV --out DIR` convert",
+        description="Run a sweep spec's trials into DIR/results.sqlite. Rerun the same command to resume: only "
+        "missing (and failed) trials run; several processes can run the same sweep into one DIR together. "
+        "A DIR holding another sweep (another spec, config or map content, or code version) is refused "
+        "unless --force-identity. Also: `mirl sweep export DIR [--format csv|parquet] [--out FILE]` writes the "
+        "table as a file; `mirl sweep import CSV --out DIR` makes a store from a results.csv (e.g. docs/results/*).",
+    )
     p.add_argument("spec", help="a sweep spec (YAML), e.g. configs/sweeps/paper-hallway.yaml")
     p.add_argument("--out", required=True, help="results directory; rerun the same command to resume")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="process pool (default) or Ray")
-    p.add_argument("--workers", type=_positive, default=1, help="parallel trials (default 1)")
+    p.add_argument("--workers", type=_workers, default=1, help=f"parallel trials (default 1, at most {MAX_WORKERS})")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     p.add_argument(
         "--runs-per-point",
@@ -131,11 +166,40 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="run only the first N runs of each point (the same trials as the full sweep; rerun without it to extend)",
     )
+    p.add_argument("--no-retry", action="store_true", help="keep the rows of failed trials (default: run them again)")
+    p.add_argument(
+        "--force-identity",
+        action="store_true",
+        help="sweep into a DIR that holds another sweep's results (another spec, config, map or code version): "
+        "keep its rows as they are and record this sweep's identity",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
+    # `mirl sweep export ...` and `mirl sweep import ...` (main() routes them here)
+    p = sub.add_parser(
+        "sweep-export", prog="mirl sweep export", description="Write a sweep's results table as CSV or Parquet."
+    )
+    p.add_argument("dir", help="a sweep's results directory")
+    p.add_argument(
+        "--format",
+        choices=["csv", "parquet"],
+        default="csv",
+        help="csv (default: the columns and format of results.csv) or parquet (needs pyarrow)",
+    )
+    p.add_argument("--out", default=None, help="the file to write (default DIR/results.csv or DIR/results.parquet)")
+    p.set_defaults(func=cmd_sweep_export, command="sweep export")
+    p = sub.add_parser(
+        "sweep-import",
+        prog="mirl sweep import",
+        description="Make a results store from a results.csv (each line checked; a bad one is named).",
+    )
+    p.add_argument("csv", help="a results table, e.g. docs/results/paper-hallway-100/results.csv")
+    p.add_argument("--out", required=True, help="a new results directory")
+    p.set_defaults(func=cmd_sweep_import, command="sweep import")
+
     p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")
-    p.add_argument("dir", help="a sweep's results directory (holding results.csv)")
+    p.add_argument("dir", help="a sweep's results directory (its results.sqlite, or a results.csv); figures go there")
     p.set_defaults(func=cmd_plot)
 
     from mirl_learn.rl.artifacts import ALGOS

@@ -99,9 +99,10 @@ def fit(out: dict[str, Any], equilibria: Sequence[tuple[str, str]], *, as_json: 
 
 
 def sweep(name: str, counts: dict[str, int], out: str) -> str:
-    """``mirl sweep``: the trials run now, already done and failed."""
+    """``mirl sweep``: the trials run now, already done, done meanwhile by other processes, failed."""
+    others = f"{counts['by_others']} by other processes meanwhile, " if counts.get("by_others") else ""
     return (
-        f"sweep {name}: {counts['ran']} trial(s) run now, {counts['already_done']} already in {out}/results.csv, "
+        f"sweep {name}: {counts['ran']} trial(s) run now, {counts['already_done']} already in {out}, {others}"
         f"{counts['failed']} failed, of {counts['total']} ({counts['seconds']} s)"
     )
 

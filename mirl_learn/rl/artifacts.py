@@ -11,18 +11,28 @@ A training run writes one directory::
 An agent is only valid in the world it was trained for (the observation vector means
 something else on another map, at another observability or time scale):
 :func:`check_compatible` refuses any other.
+
+``model.zip`` is untrusted input: stable-baselines3 stores what JSON cannot hold in its
+``data`` entry as cloudpickle bytes, which run code when unpickled. :func:`load_model`
+never unpickles them: it puts its own object in the place of every such entry (SB3's
+``custom_objects``) and refuses a file with one it does not know. The weights (``*.pth``)
+are read by torch with ``weights_only=True``.
 """
 
 from __future__ import annotations
 
+import collections
 import importlib
 import json
 import math
+import pickle
 import platform
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+from gymnasium import spaces
 
 from mirl_env.world import WorldModel
 from mirl_learn.errors import RLDependencyError, UsageError
@@ -37,6 +47,7 @@ __all__ = [
     "check_compatible",
     "check_env_id",
     "identity",
+    "load_model",
     "read_env_json",
     "require",
     "versions",
@@ -71,12 +82,17 @@ def algo_class(algo: str) -> Any:
 
 
 def check_env_id(env_id: str) -> None:
-    """UsageError unless ``env_id`` (optionally ``module:id``) is a registered Gymnasium id."""
+    """UsageError unless ``env_id`` (optionally ``mirl_env:id``) is one of mirl's Gymnasium ids
+    (the agents read mirl's world: another env, or a module to import, is refused)."""
     import mirl_env  # noqa: F401  (registers mirl's ids in this process)
 
-    if env_id.split(":", 1)[-1] not in gym.registry:
-        ours = sorted(k for k in gym.registry if k.startswith("mirl/"))
-        raise UsageError(f"unknown Gymnasium id {env_id!r}; mirl's: {', '.join(ours)}")
+    module, _, name = env_id.rpartition(":")
+    spec = gym.registry.get(name)
+    entry = getattr(spec, "entry_point", None)
+    if module not in ("", "mirl_env") or not (isinstance(entry, str) and entry.startswith("mirl_env.")):
+        ours = sorted(k for k, v in gym.registry.items() if str(getattr(v, "entry_point", "")).startswith("mirl_env."))
+        what = "unknown Gymnasium id" if spec is None else "not one of mirl's Gymnasium ids"
+        raise UsageError(f"{what} {env_id!r}; mirl's: {', '.join(ours)}")
 
 
 def identity(model: WorldModel) -> dict[str, Any]:
@@ -140,3 +156,120 @@ def versions() -> dict[str, str]:
 
     dists = ("mirl", "stable-baselines3", "sb3-contrib", "torch", "gymnasium", "numpy", "tensorboard")
     return {"python": platform.python_version()} | {d: version(d) for d in dists}
+
+
+#: The largest ``data`` entry (JSON) of a model.zip read, and the largest model.zip member.
+MAX_DATA_BYTES = 16 * 1024 * 1024
+MAX_MEMBER_BYTES = 1024 * 1024 * 1024
+#: The ``data`` entries stable-baselines3 pickles for our algorithms, all of which
+#: :func:`load_model` replaces: what it needs for predicting (the policy class, the spaces),
+#: and placeholders for what only training uses (buffers, schedules, the last observation).
+PICKLED_ENTRIES = (
+    "policy_class",
+    "observation_space",
+    "action_space",
+    "lr_schedule",
+    "clip_range",
+    "clip_range_vf",
+    "exploration_schedule",
+    "train_freq",
+    "rollout_buffer_class",
+    "replay_buffer_class",
+    "_last_obs",
+    "_last_episode_starts",
+    "_last_original_obs",
+    "ep_info_buffer",
+    "ep_success_buffer",
+)
+
+
+def _model_data(path: Path) -> dict[str, Any]:
+    """The ``data`` entry of a model.zip as plain JSON (nothing unpickled), size-checked."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+            big = [i.filename for i in infos if i.file_size > MAX_MEMBER_BYTES]
+            if big:
+                raise UsageError(f"{path}: members {big} are larger than {MAX_MEMBER_BYTES} bytes")
+            info = next((i for i in infos if i.filename == "data"), None)
+            if info is None:
+                raise UsageError(f"{path}: no 'data' entry; not a stable-baselines3 model")
+            if info.file_size > MAX_DATA_BYTES:
+                raise UsageError(f"{path}: its 'data' entry has {info.file_size} bytes (at most {MAX_DATA_BYTES})")
+            raw = archive.read(info)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise UsageError(f"{path}: not a readable zip file ({exc})") from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{path}: its 'data' entry is not JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise UsageError(f"{path}: its 'data' entry is not a JSON object")
+    return data
+
+
+def _check_space(path: Path, data: dict[str, Any], key: str, space: spaces.Space) -> None:
+    """UsageError when what the file says of its space (SB3 keeps a few attributes as JSON) differs from ``space``."""
+    entry = data.get(key)
+    if not isinstance(entry, dict):
+        raise UsageError(f"{path}: data.{key} is missing")
+    if isinstance(space, spaces.Box) and "_shape" in entry and list(entry["_shape"]) != list(space.shape):
+        raise UsageError(
+            f"{path}: trained on observations of shape {entry['_shape']}; this env's are {list(space.shape)}"
+        )
+    if isinstance(space, spaces.Discrete) and "n" in entry and str(entry["n"]) != str(int(space.n)):
+        raise UsageError(f"{path}: trained with {entry['n']} actions; this env has {int(space.n)}")
+
+
+def load_model(
+    out_dir: str | Path,
+    algo: str,
+    observation_space: spaces.Space,
+    action_space: spaces.Space,
+    *,
+    device: str = "cpu",
+) -> Any:
+    """The agent in ``DIR/model.zip`` for predicting, loaded without unpickling anything from the file.
+
+    Every ``data`` entry stable-baselines3 pickled is replaced (``custom_objects``): the
+    policy by ``algo``'s ``MlpPolicy``, the spaces by ``observation_space`` and
+    ``action_space`` (the env's own; the file's shape and action count must agree), the
+    training-only state (buffers, schedules, the last observation) by placeholders. A file
+    with another pickled entry, or an ``env`` entry (SB3 would make that env), is refused
+    (UsageError), as is one that is not a model of ``algo`` for these spaces.
+    """
+    cls = algo_class(algo)
+    path = Path(out_dir) / MODEL_ZIP
+    data = _model_data(path)
+    pickled = sorted(k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v)
+    unknown = [k for k in pickled if k not in PICKLED_ENTRIES]
+    if unknown or "env" in data:
+        raise UsageError(
+            f"{path}: data entries {unknown or ['env']} would have to be unpickled (which can run any code); "
+            "refusing to load it. Train the model again with `mirl train-rl`"
+        )
+    _check_space(path, data, "observation_space", observation_space)
+    _check_space(path, data, "action_space", action_space)
+    replacements: dict[str, Any] = {
+        "policy_class": cls.policy_aliases["MlpPolicy"],
+        "observation_space": observation_space,
+        "action_space": action_space,
+        "lr_schedule": 0.0,  # rebuilt from learning_rate (JSON) on loading
+        "clip_range": 0.2,  # training only
+        "clip_range_vf": None,
+        "exploration_schedule": None,  # DQN rebuilds it from its JSON fields
+        "train_freq": 4,
+        "rollout_buffer_class": None,  # the algorithm's default buffer
+        "replay_buffer_class": None,
+        "_last_obs": None,
+        "_last_episode_starts": None,
+        "_last_original_obs": None,
+        "ep_info_buffer": collections.deque(maxlen=100),
+        "ep_success_buffer": collections.deque(maxlen=100),
+    }
+    custom = {k: replacements[k] for k in pickled}
+    try:
+        return cls.load(path, device=device, custom_objects=custom)
+    except (ValueError, KeyError, RuntimeError, AssertionError, zipfile.BadZipFile, pickle.UnpicklingError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UsageError(f"{path}: not a {algo} model for this env ({type(exc).__name__}: {first[:300]})") from None

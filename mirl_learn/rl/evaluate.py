@@ -15,7 +15,7 @@ import numpy as np
 from mirl_env.world import WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.metrics import wilson
-from mirl_learn.rl.artifacts import MODEL_ZIP, algo_class, check_compatible, check_env_id, identity, read_env_json
+from mirl_learn.rl.artifacts import algo_class, check_compatible, check_env_id, identity, load_model, read_env_json
 from mirl_learn.sweep import run_trials, seeded_trials
 
 __all__ = ["RLEvaluation", "evaluate_rl", "load_rl", "trial_outcomes"]
@@ -26,7 +26,8 @@ def load_rl(out_dir: str | Path, env: Any, *, device: str = "cpu") -> Any:
 
     ``env`` is a Gymnasium env of ours (possibly wrapped). Raises UsageError (a ValueError)
     when its map (by hash), observability or ``max_steps`` differ from ``env.json``: the
-    observation vector would mean something else there.
+    observation vector would mean something else there. Nothing in ``model.zip`` is
+    unpickled (:func:`~mirl_learn.rl.artifacts.load_model`).
     """
     out = Path(out_dir)
     meta = read_env_json(out)
@@ -35,7 +36,7 @@ def load_rl(out_dir: str | Path, env: Any, *, device: str = "cpu") -> Any:
     if not isinstance(model, WorldModel):
         raise UsageError(f"load_rl needs one of mirl's Gymnasium envs, got {type(env).__name__}")
     check_compatible(meta, identity(model), out, "env")
-    return algo_class(meta["algo"]).load(out / MODEL_ZIP, device=device)
+    return load_model(out, meta["algo"], env.observation_space, env.action_space, device=device)
 
 
 @dataclass(frozen=True)

@@ -6,10 +6,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from mirl_learn.errors import UsageError
 from mirl_learn.methods import register_method
-from mirl_learn.rl.artifacts import MODEL_ZIP, algo_class, check_compatible, identity, read_env_json
+from mirl_learn.rl.artifacts import check_compatible, identity, load_model, read_env_json
 from mirl_learn.subject import SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = ["RLPolicy"]
@@ -44,7 +45,10 @@ class RLPolicy(SubjectPolicy):
         check_compatible(meta, identity(view.model), self.out_dir, "trial's world")
         if self.agent is None or self.algo != meta["algo"]:
             self.algo = meta["algo"]
-            self.agent = algo_class(self.algo).load(self.out_dir / MODEL_ZIP, device="cpu")
+            obs_space = spaces.Box(0.0, 1.0, shape=view.observation.shape, dtype=np.float32)  # the gym env's
+            self.agent = load_model(
+                self.out_dir, self.algo, obs_space, spaces.Discrete(len(view.action_mask)), device="cpu"
+            )
 
     def act(self, view: SubjectView) -> int:
         if self.agent is None:

@@ -181,14 +181,18 @@ def train_rl(
     vec = require("stable_baselines3.common.vec_env")
 
     make_kwargs = {"observability": observability, **(env_kwargs or {})}
-    probe = gym.make(env_id, **make_kwargs)  # validates the id and options before any work
+    try:
+        probe = gym.make(env_id, **make_kwargs)  # validates the id and options before any work
+    except TypeError as exc:
+        if not env_kwargs:
+            raise
+        raise UsageError(f"--env-kwargs {json.dumps(env_kwargs)}: {env_id} does not take them ({exc})") from None
     base: Any = probe.unwrapped
     ident = identity(base.model)
     config = base.config.model_dump(mode="json")
     probe.close()
 
-    out.mkdir(parents=True, exist_ok=True)
-    tb: str | None = str(out / TB_DIR)
+    tb: str | None = str(out / TB_DIR)  # made by SB3 when training starts
     try:
         import tensorboard  # noqa: F401
     except ImportError:
@@ -210,13 +214,23 @@ def train_rl(
         wrapper_class=GoalShaping if shaping > 0 else None,
         wrapper_kwargs={"scale": float(shaping), "gamma": gamma} if shaping > 0 else None,
     )
+    user_kwargs = dict(kwargs)  # the caller's options (for the message when the algorithm refuses them)
     if algo == "dqn":
         # the default 10^6-transition buffer is ~200 MB for this 25-float observation; no run here needs more than its length
         kwargs.setdefault("buffer_size", int(min(1_000_000, max(10_000, timesteps))))
     kwargs.setdefault("device", "cpu")
     t0 = time.perf_counter()
     try:
-        model = cls("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=tb, **kwargs)
+        try:
+            model = cls("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=tb, **kwargs)
+        except (AssertionError, TypeError, ValueError) as exc:
+            if not user_kwargs:
+                raise
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise UsageError(
+                f"--algo-kwargs {json.dumps(user_kwargs)}: {algo} refused them ({type(exc).__name__}: {first[:300]})"
+            ) from None
+        out.mkdir(parents=True, exist_ok=True)
         model.learn(
             total_timesteps=int(timesteps),
             callback=_progress_callback(int(timesteps)) if progress else None,
