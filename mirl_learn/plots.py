@@ -230,19 +230,27 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
 
 def _cells(g: list[dict[str, str]], rate: str) -> str:
     """The table cells of one group: trials, success with its interval, the ``rate``
-    column's share, mean accuracy, and the bound's rate with its interval over the group's
+    column's share, mean accuracy (the paper's joint measure), mean policy agreement over the
+    patrollers' poses, the share of fits naming the true equilibrium, and the bound's rate with its interval over the group's
     episodes that record it ("-" in tables from before the column)."""
     s = sum(int(r["success"]) for r in g)
     lo, hi = wilson(s, len(g))
     share = sum(int(r[rate]) for r in g) / len(g)
     accs = [float(r["lba_joint"]) for r in g if _f(r["lba_joint"]) is not None]
     acc = f"{np.mean(accs):.3f}" if accs else "-"
+    agree = [v for r in g for k, x in r.items() if k.startswith("agreement_") and (v := _f(x)) is not None]
+    agreement = f"{np.mean(agree):.3f}" if agree else "-"
+    named = [int(v) for r in g if (v := _f(r.get("equilibrium_correct", ""))) is not None]
+    identified = f"{np.mean(named):.3f}" if named else "-"
     bounds = [int(b) for r in g if (b := _f(r.get("bound", ""))) is not None]
     bound = "- | -"
     if bounds:
         b_lo, b_hi = wilson(sum(bounds), len(bounds))
         bound = f"{sum(bounds) / len(bounds):.3f} | [{b_lo:.3f}, {b_hi:.3f}]"
-    return f"{len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {share:.3f} | {acc} | {bound} |"
+    return (
+        f"{len(g)} | {s / len(g):.3f} | [{lo:.3f}, {hi:.3f}] | {share:.3f} | {acc} | {agreement} | {identified} "
+        f"| {bound} |"
+    )
 
 
 def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
@@ -255,8 +263,9 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
             "Bound: the share of the same episodes that admit an undetected route from S at t = 0 "
             "(what the clairvoyant reaches).",
             "",
-            "| method | observability | trials | success | 95% interval | detected | mean accuracy | bound | 95% interval |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| method | observability | trials | success | 95% interval | detected | mean accuracy "
+            "| policy agreement | equilibrium named | bound | 95% interval |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         keys = sorted(
             {(r["method"], r["observability"]) for r in sub},
@@ -270,8 +279,8 @@ def _summary(rows: list[dict[str, str]], configs: list[str]) -> str:
             "By observation time (the episode limit counts the observation steps too):",
             "",
             "| method | observation steps | episode limit | trials | success | 95% interval | timed out "
-            "| mean accuracy | bound | 95% interval |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| mean accuracy | policy agreement | equilibrium named | bound | 95% interval |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         tkeys = sorted(
             {(r["method"], r["observe_steps"], r.get("max_steps", "")) for r in sub},

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BOUND_COLUMNS",
+    "EQUILIBRIUM_COLUMNS",
     "REQUIRED_COLUMNS",
     "bound_values",
     "check_columns",
@@ -56,15 +57,29 @@ _HEAD = [
 #: The bound's columns: whether the episode admits an undetected route (1/0) and its
 #: earliest arrival (``TrialResult.bound``, ``bound_steps``; values by :func:`bound_values`).
 BOUND_COLUMNS = ["bound", "bound_steps"]
+#: Whether the most weighted candidate equilibrium is the true one (1/0) and the entropy of
+#: the candidates' weights (``TrialResult.equilibrium_correct``, ``equilibrium_entropy``).
+EQUILIBRIUM_COLUMNS = ["equilibrium_correct", "equilibrium_entropy"]
 #: ...and after them.
-_TAIL = ["equilibrium", "prediction_1", "prediction_10", *BOUND_COLUMNS, "learn_s", "plan_s", "total_s", "error"]
+_TAIL = [
+    "equilibrium",
+    *EQUILIBRIUM_COLUMNS,
+    "prediction_1",
+    "prediction_10",
+    *BOUND_COLUMNS,
+    "learn_s",
+    "plan_s",
+    "total_s",
+    "error",
+]
 
 
 def result_columns(agents: Sequence[str]) -> list[str]:
     """The columns of a results table whose configs' patrollers are ``agents``: one
     ``lba_<agent>`` accuracy per agent (``lba_patroller_0``, ``lba_patroller_1`` for the
-    shipped configs) between the fixed ones."""
-    return [*_HEAD, *(f"lba_{a}" for a in agents), *_TAIL]
+    shipped configs), then one ``agreement_<agent>`` policy agreement per agent, between
+    the fixed ones."""
+    return [*_HEAD, *(f"lba_{a}" for a in agents), *(f"agreement_{a}" for a in agents), *_TAIL]
 
 
 def bound_values(result: TrialResult) -> dict[str, Any]:
@@ -90,13 +105,21 @@ REQUIRED_COLUMNS = (
 _INTS = ("observe_steps", "run", "seed")
 _INTS_OR_EMPTY = ("max_steps", "steps", "go_time")
 _FLAGS = ("success", "detected", "timed_out")
-_FLOATS_OR_EMPTY = ("observability", "prediction_1", "prediction_10", "learn_s", "plan_s", "total_s")
+_FLOATS_OR_EMPTY = (
+    "observability",
+    "equilibrium_entropy",
+    "prediction_1",
+    "prediction_10",
+    "learn_s",
+    "plan_s",
+    "total_s",
+)
 #: Imported tables larger than this are refused (the largest in docs/results is 2 MB).
 MAX_CSV_BYTES = 512 * 1024 * 1024
 
 
 def _known(column: str) -> bool:
-    return column in _HEAD or column in _TAIL or column.startswith("lba_")
+    return column in _HEAD or column in _TAIL or column.startswith(("lba_", "agreement_"))
 
 
 def check_columns(header: Sequence[str], where: str) -> None:
@@ -127,9 +150,9 @@ def _bad_cell(column: str, value: str) -> str | None:
         return f"{column} {value[:40]!r} is not a whole number"
     if column in _INTS_OR_EMPTY and value and not number(value, int):
         return f"{column} {value[:40]!r} is not a whole number"
-    if column in _FLAGS and value not in ("", "0", "1"):
+    if (column in _FLAGS or column == "equilibrium_correct") and value not in ("", "0", "1"):
         return f"{column} {value[:40]!r} is not 0 or 1"
-    if (column in _FLOATS_OR_EMPTY or column.startswith("lba_")) and value and not number(value, float):
+    if (column in _FLOATS_OR_EMPTY or column.startswith(("lba_", "agreement_"))) and value and not number(value, float):
         return f"{column} {value[:40]!r} is not a number"
     return None
 

@@ -27,7 +27,7 @@ from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.clairvoyant import realised_future, undetected_route
 from mirl_learn.methods import get_method
-from mirl_learn.metrics import behaviour_accuracy
+from mirl_learn.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement
 from mirl_learn.seeds import trial_seeds
 from mirl_learn.subject import Report, SubjectDriver, SubjectPolicy, SubjectSettings
 
@@ -37,7 +37,10 @@ __all__ = ["TrialResult", "run_trial"]
 @dataclass
 class TrialResult:
     """What one trial did and how well. ``lba`` is None for methods that learn nothing.
-    ``bound``: whether the episode admits an undetected route from L's start at t = 0 (what
+    What was learned, measured apart: ``agreement`` (per patroller, the share of its poses
+    where the learned policy picks the true action), ``equilibrium_correct`` (the most
+    weighted candidate is the true profile) and ``equilibrium_entropy`` (nats, of the
+    candidates' weights); None where the method learned no such thing. ``bound``: whether the episode admits an undetected route from L's start at t = 0 (what
     the ``clairvoyant`` method achieves); ``bound_steps``: its earliest arrival time, else None."""
 
     config: str
@@ -52,7 +55,10 @@ class TrialResult:
     go_time: int | None
     rounds: int
     lba: dict[str, float] | None
+    agreement: dict[str, float] | None
     equilibrium: tuple[str, str] | None
+    equilibrium_correct: bool | None
+    equilibrium_entropy: float | None
     prediction: list[float] | None
     timings: dict[str, float]
     plan_value: float | None
@@ -92,7 +98,10 @@ class TrialResult:
             "go_time": self.go_time,
             "rounds": self.rounds,
             "lba": self.lba,
+            "agreement": self.agreement,
             "equilibrium": None if self.equilibrium is None else list(self.equilibrium),
+            "equilibrium_correct": self.equilibrium_correct,
+            "equilibrium_entropy": self.equilibrium_entropy,
             "prediction": self.prediction,
             "plan_value": self.plan_value,
             "bound": self.bound,
@@ -164,6 +173,7 @@ def run_trial(
     gif = str(write_gif(summary.frames, gif_path, fps=fps)) if gif_path is not None else None
     report = policy.report()
     learned = report.learned
+    identified = None if learned is None else equilibrium_identification(model, learned)
     return TrialResult(
         config=cfg.name,
         agents=model.agents,
@@ -177,7 +187,12 @@ def run_trial(
         go_time=driver.go_time,
         rounds=report.rounds,
         lba=None if learned is None else behaviour_accuracy(model, learned),
+        agreement=None
+        if learned is None
+        else {a: policy_agreement(learned.policies[n], model.true_policy[n]) for n, a in enumerate(model.agents)},
         equilibrium=None if learned is None else learned.equilibrium,
+        equilibrium_correct=None if identified is None else identified[0],
+        equilibrium_entropy=None if identified is None else round(identified[1], 4),
         prediction=_prediction(model, report, truth),
         timings={"learn_s": report.learn_seconds, "plan_s": report.plan_seconds, "total_s": total, "bound_s": bound_s},
         plan_value=report.plan_value,

@@ -303,7 +303,9 @@ def test_the_summary_shows_the_bound_beside_each_method() -> None:
             rows.append(row)
     text = plots._summary(rows, ["hallway"])
     assert "| bound | 95% interval |" in text
-    assert "| KnownPolicy | 1.0 | 10 | 0.400 | [0.168, 0.687] | 0.600 | - | 0.800 | [0.490, 0.943] |" in text
+    assert "| KnownPolicy | 1.0 | 10 | 0.400 | [0.168, 0.687] | 0.600 | - | - | - | 0.800 | [0.490, 0.943] |" in text
     assert "| Clairvoyant | 100 | 400 | 10 | 0.800 |" in text
     old = [{k: v for k, v in r.items() if k not in BOUND_COLUMNS} for r in rows]  # a table from before
-    assert "| KnownPolicy | 1.0 | 10 | 0.400 | [0.168, 0.687] | 0.600 | - | - | - |" in plots._summary(old, ["hallway"])
+    assert "| KnownPolicy | 1.0 | 10 | 0.400 | [0.168, 0.687] | 0.600 | - | - | - | - | - |" in plots._summary(
+        old, ["hallway"]
+    )

@@ -237,6 +237,9 @@ def test_trial_result_of_methods_that_learn_nothing(method: str) -> None:
     d = _check_dict(result, method, 1)
     assert d["lba"] is None
     assert result.equilibrium is None
+    assert d["agreement"] is None
+    assert d["equilibrium_correct"] is None
+    assert d["equilibrium_entropy"] is None
     if method == "random":
         assert d["timings"]["learn_s"] == 0.0
         assert d["rounds"] == 0
@@ -250,8 +253,15 @@ def test_trial_result_of_learning_methods(method: str) -> None:
     assert all(0.0 <= v <= 1.0 for v in d["lba"].values())
     assert d["rounds"] >= 1
     assert d["timings"]["learn_s"] > 0
+    assert set(d["agreement"]) == {"patroller_0", "patroller_1"}
+    assert all(0.0 <= v <= 1.0 for v in d["agreement"].values())
     if method == "mirl-interaction":
         assert result.equilibrium is not None
+        assert d["equilibrium_correct"] == (result.equilibrium == ("stop", "sidestep"))
+        assert 0.0 <= d["equilibrium_entropy"] <= np.log(5) + 1e-9
+    else:  # mIRL* models no equilibrium: nothing to identify
+        assert d["equilibrium_correct"] is None
+        assert d["equilibrium_entropy"] is None
 
 
 @pytest.mark.parametrize("method", ["random", "known-policy"])
@@ -353,3 +363,20 @@ def test_the_view_holds_exactly_what_l_sees() -> None:
         assert view.visible is model.visible(f)
         # no ground truth: nothing in the view is (or holds) the running world
         assert not any(isinstance(v, PatrolWorld) for v in vars(view).values())
+
+
+def test_equilibrium_identification_measures_the_weights() -> None:
+    from mirl_env import load_config, world_model
+    from mirl_learn.learned import Learned
+    from mirl_learn.metrics import equilibrium_identification
+
+    model = world_model(load_config("hallway"))
+    cands = [("stop", "sidestep"), ("sidestep", "stop"), ("sidestep", "sidestep")]
+    pi = np.asarray(model.true_policy)
+    sure = Learned(pi, True, cands, np.array([0.98, 0.01, 0.01]))
+    flat = Learned(pi, True, cands, np.array([0.33, 0.34, 0.33]))
+    assert equilibrium_identification(model, sure) == (True, pytest.approx(0.112, abs=1e-3))
+    named, entropy = equilibrium_identification(model, flat)  # type: ignore[misc]
+    assert named is False
+    assert entropy == pytest.approx(np.log(3), abs=1e-3)
+    assert equilibrium_identification(model, Learned(pi, False)) is None
