@@ -157,3 +157,19 @@ def test_bad_arguments_exit_2_with_a_message(argv: list[str], needle: str, capsy
     err = capsys.readouterr().err
     assert needle in err
     assert "Traceback" not in err
+
+
+def test_penetrate_runs_the_v1_world_by_default_and_reports_the_bound(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["penetrate", "--method", "known-policy", "--observe-steps", "30", "--out", str(out), "--no-gif"]
+    code, stdout, err = run(capsys, *argv)
+    assert code == 0, err
+    assert "on hallway-v1" in stdout
+    assert "bound: " in stdout
+    code, stdout, err = run(capsys, *argv, "--json")
+    d = one_json(stdout)
+    assert d["config"] == "hallway-v1"
+    assert isinstance(d["bound"], bool)
+    assert ("clairvoyant arrives" in run(capsys, *argv)[1]) == d["bound"]

@@ -108,7 +108,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def world_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--config", default="hallway", help="a shipped config name or a YAML path (default: hallway)")
+        p.add_argument(
+            "--config",
+            default="hallway-v1",
+            help="a shipped config name or a YAML path (default: hallway-v1, the v1 world; hallway is v0)",
+        )
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
 

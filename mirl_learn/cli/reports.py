@@ -54,11 +54,21 @@ def penetrate(d: dict[str, Any], *, as_json: bool) -> str:
     ]
     went = f"left S at t={d['go_time']}" if d["go_time"] is not None else "never found a safe start"
     lines.append(f"  outcome: {d['outcome'].upper()} after {d['steps']} steps; L {went} ({d['rounds']} fit(s))")
+    if d["bound"]:
+        lines.append(
+            f"  bound: this episode admits an undetected route (the clairvoyant arrives at t={d['bound_steps']})"
+        )
+    else:
+        lines.append("  bound: no undetected route exists in this episode (not even the clairvoyant reaches the goal)")
     if d["lba"] is not None:
         per = ", ".join(f"{k} {v:.1%}" for k, v in d["lba"].items() if k != "joint")
         lines.append(
             f"  learned behaviour accuracy: joint {d['lba']['joint']:.1%} ({per}); equilibrium {d['equilibrium']}"
         )
+    if d.get("agreement"):
+        per = ", ".join(f"{k} {v:.1%}" for k, v in d["agreement"].items())
+        named = {True: "the true one", False: "not the true one", None: "none modelled"}[d.get("equilibrium_correct")]
+        lines.append(f"  policy agreement over poses: {per}; most weighted equilibrium: {named}")
     if d["prediction"]:
         ahead = ", ".join(f"+{k}: {d['prediction'][k]:.2f}" for k in (1, 5, 10, 20) if k < len(d["prediction"]))
         lines.append(f"  predicted probability of the patrollers' true cells, by steps ahead: {ahead}")
