@@ -4,13 +4,19 @@ Array axes follow the names: ``T[s * A + a, s']``, ``phi[s, a, k]``, ``pi[t, s, 
 ``D[t, s]``. Every MDP of a patroller is read from mirl_env's compiled world.
 """
 
+from mirl_learn.clairvoyant import EpisodeFuture, realised_future, undetected_route
 from mirl_learn.features import policy_feature_expectations, trajectory_feature_counts
 from mirl_learn.games import NormalFormGame, corridor_game, pure_nash_equilibria
 from mirl_learn.learned import Learned
 from mirl_learn.maxent import IRLResult, maxent_irl
 from mirl_learn.mdp import TabularMDP, patroller_mdp
 from mirl_learn.methods import available_methods, get_method, register_method
-from mirl_learn.metrics import behaviour_accuracy, near_optimal_agreement, policy_agreement
+from mirl_learn.metrics import (
+    behaviour_accuracy,
+    equilibrium_identification,
+    near_optimal_agreement,
+    policy_agreement,
+)
 from mirl_learn.mirl import mirl_interaction, mirl_star
 from mirl_learn.observations import Observations, from_log, from_sightings
 from mirl_learn.planner import Plan, plan, watch_from_poses
@@ -28,6 +34,7 @@ from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectVi
 from mirl_learn.trial import TrialResult, run_trial
 
 __all__ = [
+    "EpisodeFuture",
     "IRLResult",
     "Learned",
     "NormalFormGame",
@@ -43,6 +50,7 @@ __all__ = [
     "available_methods",
     "behaviour_accuracy",
     "corridor_game",
+    "equilibrium_identification",
     "from_log",
     "from_sightings",
     "get_method",
@@ -58,6 +66,7 @@ __all__ = [
     "policy_evaluation",
     "policy_feature_expectations",
     "pure_nash_equilibria",
+    "realised_future",
     "register_method",
     "run_trial",
     "simulate",
@@ -65,6 +74,7 @@ __all__ = [
     "state_action_visitation",
     "state_visitation",
     "trajectory_feature_counts",
+    "undetected_route",
     "value_iteration",
     "watch_from_poses",
 ]
