@@ -28,7 +28,12 @@ from mirl_env.envs import PenetrateEnv, PenetrateVectorEnv, subject_observation
 from mirl_env.model import PairLookup
 from mirl_env.world import WorldModel
 
-IDS = {"hallway": "mirl/Penetrate-Hallway-v0", "office": "mirl/Penetrate-Office-v0"}
+IDS = {
+    "hallway": "mirl/Penetrate-Hallway-v0",
+    "office": "mirl/Penetrate-Office-v0",
+    "hallway-v1": "mirl/Penetrate-Hallway-v1",
+    "office-v1": "mirl/Penetrate-Office-v1",
+}
 INFO_KEYS = {"t", "seen", "detected", "at_goal", "interacting", "patroller_poses"}
 
 
@@ -134,7 +139,14 @@ def replay(env: PenetrateVectorEnv, *, seed: int, steps: int, stream_seed: int |
 
 
 @pytest.mark.parametrize(
-    ("map_name", "max_steps", "steps"), [("hallway", 60, 400), ("office", 60, 400), ("hallway", None, 430)]
+    ("map_name", "max_steps", "steps"),
+    [
+        ("hallway", 60, 400),
+        ("office", 60, 400),
+        ("hallway", None, 430),
+        ("hallway-v1", 60, 400),
+        ("office-v1", 60, 400),
+    ],
 )
 def test_each_sub_env_is_the_single_env_under_the_same_stream(map_name: str, max_steps: int | None, steps: int) -> None:
     env = gymnasium.make_vec(
