@@ -5,19 +5,26 @@ rules"): the patrollers' noise, discount, reward features, zones and true weight
 interaction trigger and the world's true equilibrium; sensing; the subject's noise and
 rewards. ``configs/hallway.yaml`` is the documented example. Errors name the file and
 the field (``configs/x.yaml: patrollers.agents.patroller_0.weights.moved: ...``).
+
+Numbers are strict: integer fields take integers only (``true`` and ``2.0`` are refused),
+float fields take finite numbers only (``.nan``, ``.inf`` and booleans are refused), and a
+key given twice in a YAML mapping is an error naming both lines. What a config argument
+means, a shipped name or a path, is in :func:`load_config`.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mirl_env.constants import Action
+from mirl_env.files import StrictYAMLError, load_strict_yaml
 from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_equilibrium
-from mirl_env.maps import config_dir
+from mirl_env.maps import config_dir, is_shipped_name, map_path
 
 __all__ = [
     "ConfigError",
@@ -39,23 +46,31 @@ class ConfigError(ValueError):
     """An invalid environment config; the message names the file and the field."""
 
 
+#: An integer field: integers only (pydantic's lax mode would take ``true`` as 1 and ``2.0`` as 2).
+Int = Annotated[int, Field(strict=True)]
+#: A float field: a finite int or float (no NaN, no infinity, no boolean, no string).
+Float = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+#: A boolean field: ``true`` or ``false`` only (not 1, not ``"yes"``).
+Bool = Annotated[bool, Field(strict=True)]
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class PatrollerAgent(_Strict):
     """One patroller: its true reward weights (feature name -> weight) and optional start."""
 
-    weights: dict[str, float]
+    weights: dict[str, Float]
     #: (row, col, heading) to start from; by default a uniformly random hallway pose.
-    start: tuple[int, int, int] | None = None
+    start: tuple[Int, Int, Int] | None = None
 
 
 class NoiseConfig(_Strict):
     """An action-noise model: the intended action with probability ``success``, else the
     ``failure`` mode: ``uniform`` (one of the other four actions) or ``stall`` (STOP)."""
 
-    success: float = Field(0.67, ge=0.0, le=1.0)
+    success: Float = Field(0.67, ge=0.0, le=1.0)
     failure: Literal["uniform", "stall"] = "uniform"
 
 
@@ -63,7 +78,7 @@ class PatrollersConfig(_Strict):
     """The patrollers' MDP: noise, discount, features, zones and each agent's true weights."""
 
     #: The world's *execution* noise: probability that an intended action happens...
-    success: float = Field(0.67, ge=0.0, le=1.0)
+    success: Float = Field(0.67, ge=0.0, le=1.0)
     #: ...and what a failed action does: ``uniform``, one of the other four actions (the
     #: paper's transition model: v0), or ``stall``, a STOP (v1: cyclic patrols that pause).
     failure: Literal["uniform", "stall"] = "uniform"
@@ -71,7 +86,7 @@ class PatrollersConfig(_Strict):
     #: null (default): the world's own execution noise (the paper assumes it known).
     model: NoiseConfig | None = None
     #: Discount of the patrollers' own MDP, solved by value iteration for their true policies.
-    discount: float = Field(0.95, gt=0.0, lt=1.0)
+    discount: Float = Field(0.95, gt=0.0, lt=1.0)
     #: Map characters a patroller may stand on: hallway '.' and goals 'G' always, room floor
     #: 'r' unless left out (the hallway map keeps its patrollers out of L's room, as the
     #: paper's boyd2 patrol map has no rooms).
@@ -85,7 +100,7 @@ class PatrollersConfig(_Strict):
         return v
 
     #: Named cell sets. Each entry is a cell ``[row, col]`` or a rectangle ``[r0, c0, r1, c1]`` (inclusive).
-    zones: dict[str, list[list[int]]] = Field(default_factory=dict)
+    zones: dict[str, list[list[Int]]] = Field(default_factory=dict)
     #: Reward features: ``moved``, ``turn_around@ZONE`` (ZONE a named zone or ``other``),
     #: ``enter_room``, ``in_room``, ``leave_room``.
     features: list[str]
@@ -138,14 +153,14 @@ class PatrollersConfig(_Strict):
 class InteractionConfig(_Strict):
     """Corridor interactions (paper Sec. 3.2 and Table 1)."""
 
-    enabled: bool = True
+    enabled: Bool = True
     #: Largest distance in cells at which two facing patrollers interact.
-    range: int = Field(2, ge=1)
+    range: Int = Field(2, ge=1)
     #: The world's true profile (strategy of the first patroller, of the second): a pure
     #: equilibrium of Table 1. Default: the first stops, the second sidesteps past.
     equilibrium: tuple[str, str] = ("stop", "sidestep")
     #: Steps after an interaction during which the same pair does not interact again.
-    cooldown: int = Field(3, ge=0)
+    cooldown: Int = Field(3, ge=0)
     #: Each strategy's macro as 1 to 3 action names (forward, stop, turn_left, turn_right,
     #: turn_around), e.g. ``{stop: [stop], sidestep: [forward, forward]}``; strategies left
     #: out keep Table 1's macros (``mirl_env.interaction.MACROS``). First actions must differ.
@@ -197,20 +212,20 @@ class SensingConfig(_Strict):
 
     #: Degree of observability in [0, 1] (fraction of patrolled cells visible), or null for
     #: line of sight from S.
-    observability: float | None = Field(None, ge=0.0, le=1.0)
+    observability: Float | None = Field(None, ge=0.0, le=1.0)
     #: A patroller detects L within this Euclidean distance in cells...
-    detection_radius: float = Field(3.0, ge=0.0)
+    detection_radius: Float = Field(3.0, ge=0.0)
     #: ...inside this forward field of view (degrees), with a clear line of sight.
-    fov_degrees: float = Field(90.0, gt=0.0, le=360.0)
+    fov_degrees: Float = Field(90.0, gt=0.0, le=360.0)
 
 
 class SubjectConfig(_Strict):
     """The subject robot L."""
 
     #: Probability that L's intended action happens.
-    success: float = Field(0.95, ge=0.0, le=1.0)
-    goal_reward: float = 1.0
-    detection_reward: float = -1.0
+    success: Float = Field(0.95, ge=0.0, le=1.0)
+    goal_reward: Float = 1.0
+    detection_reward: Float = -1.0
     #: L's heading at S, as N/E/S/W; by default it faces the nearest hallway cell.
     start_heading: str | None = None
     #: The subject's agent name in the PettingZoo env (v1 configs: ``subject_0``, PettingZoo's
@@ -229,10 +244,11 @@ class EnvConfig(_Strict):
     """A whole world. ``EnvConfig.load("hallway")`` reads ``configs/hallway.yaml``."""
 
     name: str
-    #: A shipped map name (configs/maps/NAME.txt) or a path, relative to the config file.
+    #: A shipped map name (configs/maps/NAME.txt) or a path, relative to the config file
+    #: (see :func:`load_config`).
     map: str
     #: Episode time limit in steps (truncation).
-    max_steps: int = Field(400, ge=1)
+    max_steps: Int = Field(400, ge=1)
     patrollers: PatrollersConfig
     interaction: InteractionConfig = InteractionConfig()
     sensing: SensingConfig = SensingConfig()
@@ -299,38 +315,70 @@ def _format_errors(source: str, exc: ValidationError) -> str:
     return "\n".join(lines)
 
 
-def _config_path(name_or_path: str | Path, *, relative_to: Path | None = None) -> Path:
-    """The YAML file of a config path (relative to ``relative_to`` if given) or shipped name."""
+#: Suffixes that make a config argument a path (see :func:`load_config`).
+CONFIG_SUFFIXES = (".yaml", ".yml")
+
+
+def _config_path(name_or_path: str | os.PathLike[str], *, relative_to: Path | None = None) -> Path:
+    """The YAML file of a config argument: a shipped name's ``configs/NAME.yaml``, else the
+    path (relative to ``relative_to``, the directory of the config that names it, if given)."""
+    if is_shipped_name(name_or_path, CONFIG_SUFFIXES):
+        name = str(name_or_path)
+        shipped = config_dir() / f"{name}.yaml"
+        if not shipped.is_file():
+            names = sorted(p.stem for p in config_dir().glob("*.yaml"))
+            here = (
+                f"; to read the file {name!r} in the working directory, write ./{name}" if Path(name).exists() else ""
+            )
+            raise ConfigError(
+                f"no shipped config {name!r} (shipped: {names}); a config file's path has a / or ends in .yaml{here}"
+            )
+        return shipped
     path = Path(name_or_path)
-    if relative_to is not None and not path.is_absolute() and (relative_to / path).exists():
-        return relative_to / path
-    if path.exists():
-        return path
-    shipped = config_dir() / f"{name_or_path}.yaml"
-    if not shipped.exists():
-        names = sorted(p.stem for p in config_dir().glob("*.yaml"))
-        raise ConfigError(f"no config file {str(name_or_path)!r} and no shipped config of that name; shipped: {names}")
-    return shipped
+    if relative_to is not None and not path.is_absolute():
+        path = relative_to / path
+    if path.is_dir():
+        raise ConfigError(f"{path}: a directory, not a config file")
+    if not path.is_file():
+        stem = path.name.rsplit(".", 1)[0]
+        shipped_too = (
+            relative_to is None and str(name_or_path) == path.name and (config_dir() / f"{stem}.yaml").is_file()
+        )
+        hint = f" (the shipped config is named without the suffix: {stem})" if shipped_too else ""
+        raise ConfigError(f"{path}: no such config file{hint}")
+    return path
 
 
 def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """The config mapping in ``path``, with its ``extends`` chain merged under it."""
+    """The config mapping in ``path``, with its ``extends`` chain merged under it; a map path
+    is made relative to the file that gives it."""
     if path.resolve() in chain:
         raise ConfigError(f"{path}: extends: a cycle ({' -> '.join(str(p) for p in (*chain, path.resolve()))})")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = load_strict_yaml(path.read_text(encoding="utf-8"), what="a config")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except StrictYAMLError as exc:
+        raise ConfigError(f"{path}, line {exc.line}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ConfigError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a config must be a mapping of fields, got {type(data).__name__}")
+    map_ref = data.get("map")
+    if isinstance(map_ref, str) and not is_shipped_name(map_ref, (".txt",)) and not Path(map_ref).is_absolute():
+        data["map"] = str(path.parent / map_ref)
     base = data.pop("extends", None)
     if base is None:
         return data
     if not isinstance(base, str):
         raise ConfigError(f"{path}: extends: expected a config name or path, got {base!r}")
-    merged = _read_yaml(_config_path(base, relative_to=path.parent), (*chain, path.resolve()))
+    try:
+        base_path = _config_path(base, relative_to=path.parent)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: extends: {exc}") from None
+    merged = _read_yaml(base_path, (*chain, path.resolve()))
     return _merge(merged, data)
 
 
@@ -342,8 +390,21 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_config(name_or_path: str | Path) -> EnvConfig:
+def load_config(name_or_path: str | os.PathLike[str]) -> EnvConfig:
     """Load a config by shipped name (``"hallway"``, ``"office"``) or from a YAML path.
+
+    Names and paths, one rule whatever the working directory holds:
+
+    * a ``str`` with no path separator and no ``.yaml`` / ``.yml`` suffix is a shipped
+      name: ``"hallway"`` is always ``configs/hallway.yaml``, even beside a file or directory
+      called ``hallway`` (write ``./hallway`` for that);
+    * anything else is a path: ``./hallway``, ``my/x.yaml``, ``x.yaml``, a :class:`pathlib.Path`.
+
+    Maps follow the same rule with ``.txt`` (:func:`mirl_env.maps.is_shipped_name`): a
+    config's ``map: hallway`` is the shipped map, ``map: copy.txt`` or ``map: ../maps/x``
+    the file relative to the config's own file (not to the working directory), also when it
+    comes from a config it extends. A missing config or map, or a directory in their place,
+    is a :class:`ConfigError` naming the file (and both readings, for a name).
 
     A config may start from another with ``extends: NAME_OR_PATH`` (a shipped name, or a
     path relative to the config's file): its fields are merged over the base's, mappings
@@ -352,7 +413,8 @@ def load_config(name_or_path: str | Path) -> EnvConfig:
     path = _config_path(name_or_path)
     data = _read_yaml(path)
     cfg = EnvConfig.from_dict(data, source=str(path))
-    map_path = path.parent / cfg.map
-    if map_path.suffix == ".txt" and map_path.exists():
-        cfg = cfg.model_copy(update={"map": str(map_path)})
+    try:
+        map_path(cfg.map)
+    except (FileNotFoundError, ValueError) as exc:
+        raise ConfigError(f"{path}: map: {exc}") from None
     return cfg

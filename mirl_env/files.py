@@ -1,4 +1,6 @@
-"""Atomic file writes: a file either keeps its old content or gets all of the new one."""
+"""Files read and written safely: atomic writes (a file either keeps its old content or gets
+all of the new one) and strict YAML reads (no aliases, no repeated keys), which configs and
+sweep specs share."""
 
 from __future__ import annotations
 
@@ -7,7 +9,11 @@ import os
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
+
+import yaml
+
+__all__ = ["StrictYAMLError", "atomic_open", "load_strict_yaml"]
 
 
 @contextlib.contextmanager
@@ -27,3 +33,53 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+class StrictYAMLError(ValueError):
+    """YAML that :func:`load_strict_yaml` refuses: ``line`` (1-based) and what is wrong."""
+
+    def __init__(self, line: int, message: str):
+        super().__init__(message)
+        self.line = line
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without aliases (``*name``: a few lines of them expand to an
+    enormous structure) and with repeated mapping keys refused (YAML would keep the last)."""
+
+    what = "this file"
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise StrictYAMLError(
+                mark.line + 1, f"YAML aliases (*name) are not allowed in {self.what}; write the values out"
+            )
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        self.flatten_mapping(node)  # merge keys (<<) first, as SafeLoader does
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, str | int | float | bool | None):
+                raise StrictYAMLError(key_node.start_mark.line + 1, "mapping keys must be plain values")
+            if key in seen:
+                raise StrictYAMLError(
+                    key_node.start_mark.line + 1,
+                    f"key {key!r} repeats the one on line {seen[key]} (the second would win)",
+                )
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def load_strict_yaml(text: str, *, what: str) -> Any:
+    """The data of a YAML document, read with PyYAML's safe loader but refusing aliases and
+    repeated mapping keys (:class:`StrictYAMLError`, with the line; ``what`` names the kind
+    of file in its message, e.g. ``"a config"``). Invalid YAML raises ``yaml.YAMLError``."""
+    loader = _StrictLoader(text)
+    loader.what = what
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()

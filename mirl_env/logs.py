@@ -16,6 +16,7 @@ so a crash leaves at most one torn final line; :func:`read_episode_log` validate
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -217,6 +218,19 @@ def _reject_constant(name: str) -> None:
     raise ValueError(f"{name} is not valid JSON")
 
 
+class _Overflow(ValueError):
+    pass
+
+
+def _finite_float(text: str) -> float:
+    """A JSON number with a fraction or exponent as a float; one beyond a float's range (``1e400``,
+    which Python would read as infinity) is refused, anywhere in the record."""
+    value = float(text)
+    if not math.isfinite(value):
+        raise _Overflow(f"number {text} is beyond a float's range (JSON has no infinity)")
+    return value
+
+
 def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     """Every line of ``path`` as a JSON object with a string ``type`` (a torn final line is detected)."""
     data = path.read_bytes()
@@ -227,7 +241,7 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     records: list[dict[str, Any]] = []
     for number, raw in enumerate([*lines, torn] if torn else lines, start=1):
         try:
-            record = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+            record = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant, parse_float=_finite_float)
         except ValueError as err:  # UnicodeDecodeError and JSONDecodeError included
             if torn is not None and number > len(lines) and raw.strip():
                 if allow_truncated and number > 1:
@@ -235,6 +249,8 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
                 raise LogError(
                     path, number, "truncated record (no closing newline; was the writer interrupted?)"
                 ) from None
+            if isinstance(err, _Overflow):
+                raise LogError(path, number, str(err)) from None
             raise LogError(path, number, f"invalid JSON ({err})" if raw.strip() else "empty line") from None
         if not isinstance(record, dict) or not isinstance(record.get("type"), str):
             raise LogError(path, number, "a record must be a JSON object with a string 'type'")

@@ -8,13 +8,20 @@ A map is a text file, one character a cell (legend in :mod:`mirl_env.constants`)
 
 Ragged lines are padded with walls on the right; cells beyond the border count as walls.
 Windows line endings and trailing newlines are accepted. Any other defect raises
-:class:`MapError` naming the file, the line and the column (both 1-based).
+:class:`MapError` naming the file, the line and the column (both 1-based). A map has at
+most :data:`MAX_MAP_CELLS` cells.
+
+A map argument is a shipped name or a path, never a guess between the two
+(:func:`is_shipped_name`): a string without a path separator and without the ``.txt``
+suffix is a shipped name (``configs/maps/NAME.txt``), whatever the working directory holds;
+anything else (``./hallway``, ``maps/x.txt``, ``x.txt``, a :class:`pathlib.Path`) is a path.
 """
 
 from __future__ import annotations
 
 import hashlib
 import itertools
+import os
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
@@ -25,7 +32,29 @@ import numpy.typing as npt
 
 from mirl_env.constants import GOAL, HALLWAY, LEGEND, ROOM, START, SUBJECT_CELLS, WALL
 
-__all__ = ["GridMap", "MapError", "config_dir", "load_map", "map_from_text", "office_floor"]
+__all__ = [
+    "MAX_MAP_CELLS",
+    "GridMap",
+    "MapError",
+    "config_dir",
+    "is_shipped_name",
+    "load_map",
+    "map_from_text",
+    "map_path",
+    "office_floor",
+]
+
+#: The most cells (height x width, walls included) a map may have: 100,000 (e.g. 316 x 316).
+#: Why: compiling a world (:func:`mirl_env.world_model`) grows faster than its tables. The
+#: patroller tables have 4 poses per cell (``next_pose``, sparse transitions,
+#: ``phi[pose, action, k]``, ``true_Q[n, pose, action]``), and L's line of sight from ``S``
+#: to every hallway cell is checked in chunks whose size grows with the map's diameter.
+#: Measured on office floors: 200 x 200 (40,000 cells, 100,000 poses) 37 s and 3.3 GB at the
+#: peak, 300 x 300 (90,000 cells, 226,000 poses) 105 s and 4.9 GB; a 1000 x 1000 map ran
+#: out of memory. The limit keeps the 200 x 200 and 210 x 210 floors of the tests and
+#: benchmarks and refuses, before any table is built, maps that would not compile in a
+#: workstation's memory.
+MAX_MAP_CELLS = 100_000
 
 
 class MapError(ValueError):
@@ -100,6 +129,12 @@ def map_from_text(text: str, *, name: str = "map", source: str = "<text>") -> Gr
         lines.pop()
     if not lines:
         raise MapError(f"{source}: the map is empty (line 1, column 1)")
+    height, width = len(lines), max(len(line) for line in lines)
+    if height * width > MAX_MAP_CELLS:
+        raise MapError(
+            f"{source}: {height} lines x {width} columns = {height * width:,} cells; a map has at most "
+            f"{MAX_MAP_CELLS:,} (mirl_env.maps.MAX_MAP_CELLS: larger worlds do not compile in reasonable memory)"
+        )
     for i, line in enumerate(lines):
         for j, ch in enumerate(line):
             if ch not in LEGEND:
@@ -146,24 +181,65 @@ def _reachable(rows: tuple[str, ...], origin: tuple[int, int]) -> list[list[bool
     return seen
 
 
-def load_map(name_or_path: str | Path) -> GridMap:
-    """Load a map by shipped name (``"hallway"``, ``"office"``) or from a path.
+def is_shipped_name(value: str | os.PathLike[str], suffixes: tuple[str, ...]) -> bool:
+    """Whether a config or map argument names a shipped file rather than a path: a ``str``
+    with no path separator that does not end in one of ``suffixes`` (``(".txt",)`` for maps,
+    ``(".yaml", ".yml")`` for configs). A :class:`os.PathLike` is always a path."""
+    if not isinstance(value, str):
+        return False
+    separators = [sep for sep in ("/", os.sep, os.altsep) if sep]
+    return not any(sep in value for sep in separators) and not value.lower().endswith(suffixes)
+
+
+def _names(directory: Path, pattern: str) -> list[str]:
+    return sorted(p.stem for p in directory.glob(pattern))
+
+
+def map_path(name_or_path: str | os.PathLike[str]) -> Path:
+    """The file of a map argument (see :func:`is_shipped_name`): ``configs/maps/NAME.txt`` for a
+    shipped name, else the path itself. Raises FileNotFoundError naming both readings when
+    there is no such shipped map or file, and MapError for a directory."""
+    if is_shipped_name(name_or_path, (".txt",)):
+        name = str(name_or_path)
+        shipped = config_dir() / "maps" / f"{name}.txt"
+        if not shipped.is_file():
+            here = (
+                f"; to read the file {name!r} in the working directory, write ./{name}" if Path(name).exists() else ""
+            )
+            raise FileNotFoundError(
+                f"no shipped map {name!r} (shipped: {_names(config_dir() / 'maps', '*.txt')}); "
+                f"a map file's path has a / or ends in .txt{here}"
+            )
+        return shipped
+    path = Path(name_or_path)
+    if path.is_dir():
+        raise MapError(f"{path}: a directory, not a map file")
+    if not path.exists():
+        stem = path.name.removesuffix(".txt")
+        shipped_too = path.name != stem and str(path) == path.name and (config_dir() / "maps" / path.name).is_file()
+        hint = f" (the shipped map is named without .txt: {stem})" if shipped_too else ""
+        raise FileNotFoundError(f"{path}: no such map file{hint}")
+    return path
+
+
+def load_map(name_or_path: str | os.PathLike[str]) -> GridMap:
+    """Load a map by shipped name (``"hallway"``, ``"office"``) or from a path; which of the
+    two an argument is follows :func:`is_shipped_name` (``"hallway"`` is always the shipped
+    map; ``"./hallway"`` or ``"hallway.txt"`` a file).
 
     Raises:
-        MapError: the file is not a valid map (message names file, line and column).
-        FileNotFoundError: neither a shipped name nor an existing file.
+        MapError: the file is not a valid map (message names file, line and column), is a
+            directory, or is larger than :data:`MAX_MAP_CELLS` cells.
+        FileNotFoundError: no such shipped map, or no such file.
     """
     if isinstance(name_or_path, GridMap):
         return name_or_path
-    path = Path(name_or_path)
-    if not path.exists():
-        shipped = config_dir() / "maps" / f"{name_or_path}.txt"
-        if not shipped.exists():
-            names = sorted(p.stem for p in (config_dir() / "maps").glob("*.txt"))
-            raise FileNotFoundError(
-                f"no map file {str(name_or_path)!r} and no shipped map of that name; shipped: {names}"
-            )
-        path = shipped
+    path = map_path(name_or_path)
+    size = path.stat().st_size
+    if size > 3 * MAX_MAP_CELLS:  # a cell is a byte, plus up to two of line ending per line
+        raise MapError(
+            f"{path}: {size:,} bytes; a map has at most {MAX_MAP_CELLS:,} cells (mirl_env.maps.MAX_MAP_CELLS)"
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -187,6 +263,8 @@ def office_floor(width: int, height: int, seed: int = 0, *, spacing: int = 7) ->
         raise ValueError(f"spacing must be at least 5, got {spacing}")
     if width < spacing + 3 or height < spacing + 3:
         raise ValueError(f"an office floor needs width and height of at least {spacing + 3}, got {width}x{height}")
+    if width * height > MAX_MAP_CELLS:
+        raise ValueError(f"an office floor has at most MAX_MAP_CELLS = {MAX_MAP_CELLS:,} cells, got {width}x{height}")
     rng = np.random.default_rng(seed)
     grid = np.full((height, width), WALL, dtype="<U1")
     lines_r = _hallway_lines(height, spacing)

@@ -8,6 +8,7 @@ final poses.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,11 +18,19 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.constants import Action
-from mirl_env.logs import EpisodeLogWriter
+from mirl_env.logs import EpisodeLog, EpisodeLogWriter
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.world import PatrolWorld, WorldModel
 
-__all__ = ["EpisodeSummary", "SubjectPolicy", "demonstrations", "run_episode", "sightings", "wait_at_start"]
+__all__ = [
+    "EpisodeSummary",
+    "SubjectPolicy",
+    "demonstrations",
+    "log_differences",
+    "run_episode",
+    "sightings",
+    "wait_at_start",
+]
 
 #: Chooses the subject's action from the world (read its public state: ``t``, ``subject``,
 #: ``seen_now``, ``last_seen``; the patrollers' true poses are not the subject's to use).
@@ -165,6 +174,43 @@ def run_episode(
         if writer is not None:
             writer.close()
     return summary
+
+
+def log_differences(log: EpisodeLog, model: WorldModel, *, seed: int | None, max_steps: int | None = None) -> list[str]:
+    """What differs between a complete ``log`` and the episode :func:`run_episode` would record
+    with these arguments (L waiting at S, the config's observability): its map's content
+    hash, its config (the map reference left out: the hash covers the map), its
+    observability, its seed and its length (a timeout must have ``max_steps`` steps, an
+    episode that ended sooner at most that many). Each entry reads ``"seed 7 (now 8)"``; an
+    empty list means the log is the episode these arguments record."""
+    limit = model.config.max_steps if max_steps is None else max_steps
+    out = []
+    if log.map_hash != model.grid_map.hash:
+        out.append(
+            f"map {log.map_name} of hash {log.map_hash} (now {model.grid_map.name} of hash {model.grid_map.hash})"
+        )
+    now = json.loads(json.dumps(model.config.model_dump(mode="json", exclude={"map"})))
+    then = {k: v for k, v in log.header["config"].items() if k != "map"}
+    fields = [f for f in _differing(then, now) if f != "sensing.observability"]
+    if fields:
+        more = f" and {len(fields) - 4} more" if len(fields) > 5 else ""
+        out.append(f"config fields {', '.join(fields[:4] if more else fields)}{more}")
+    observability = model.config.sensing.observability
+    if log.header.get("observability") != observability:
+        out.append(f"observability {log.header.get('observability')} (now {observability})")
+    if log.seed != seed:
+        out.append(f"seed {log.seed} (now {seed})")
+    if (log.n_steps != limit) if log.outcome == "timeout" else (log.n_steps > limit):
+        out.append(f"{log.n_steps} steps, {log.outcome} (now {limit} steps)")
+    return out
+
+
+def _differing(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """The dotted keys at which two JSON values differ (the top when they are not both objects)."""
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return [] if a == b else [prefix or "(all)"]
+    keys = list(dict.fromkeys([*a, *b]))
+    return [d for k in keys for d in _differing(a.get(k), b.get(k), f"{prefix}.{k}" if prefix else str(k))]
 
 
 def _frame(world: PatrolWorld, overlay: Callable[[PatrolWorld], dict[str, Any]] | None) -> npt.NDArray[np.uint8]:

@@ -82,7 +82,8 @@ def test_penetrate_max_steps_caps_the_episode(tmp_path: Path, capsys: pytest.Cap
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp("record")
-    code = main(["record", "--observability", "1.0", "--episodes", "2", "--steps", "300", "--out", str(out), "--quiet"])
+    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "2", "--steps", "300"]
+    code = main([*argv, "--out", str(out), "--quiet"])
     assert code == 0
     logs = sorted(out.glob("*.jsonl"))
     assert len(logs) == 2

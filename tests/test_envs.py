@@ -398,6 +398,65 @@ def test_parallel_env_step_after_end_raises() -> None:
     assert env.agents == env.possible_agents
 
 
+@pytest.mark.parametrize(("start", "outcome"), [(FAR_AWAY, "at_goal"), (IN_THE_WAY, "detected"), (None, "truncated")])
+def test_gym_env_step_after_end_raises_until_reset(start: list[tuple[int, int, int]] | None, outcome: str) -> None:
+    """The raw env (no OrderEnforcing wrapper) refuses to step a finished episode: before, it
+    stepped on, and paid +1 for every step taken on the goal."""
+    from mirl_learn.paths import shortest_path_policy
+
+    env = PenetrateEnv(map="hallway", subject__success=1.0, max_steps=40 if start else 3)
+    policy = shortest_path_policy(env.model)
+    env.reset(seed=0, options={"patrollers": start})
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = int(policy[env.world.subject]) if start else int(Action.STOP)
+        _obs, _reward, terminated, truncated, info = env.step(action)
+    assert (truncated if outcome == "truncated" else info[outcome]) is True
+    for _ in range(2):  # every further step, not only the first
+        with pytest.raises(RuntimeError, match=r"call reset\(\) first"):
+            env.step(int(Action.STOP))
+    assert env.world.t == info["t"]  # nothing moved
+    env.reset(seed=1)
+    assert env.step(int(Action.STOP))[4]["t"] == 1
+
+
+def test_aec_env_checks_each_action_on_its_own_turn() -> None:
+    env = mirl_env.env(map="hallway-v1")
+    env.reset(seed=0)
+    assert env.agent_selection == "patroller_0"
+    with pytest.raises(ValueError, match=r"invalid action 7 for patroller_0"):
+        env.step(7)  # refused at once, not when the subject acts at the end of the cycle
+    assert env.agent_selection == "patroller_0"  # nothing recorded: the same agent's turn again
+    env.step(int(Action.STOP))
+    assert env.agent_selection == "patroller_1"
+    with pytest.raises(ValueError, match=r"invalid action 'left' for patroller_1"):
+        env.step("left")
+    env.step(np.int32(Action.STOP))
+    with pytest.raises(ValueError, match=r"for subject_0"):
+        env.step(None)  # a live agent's None is a bad action too
+    env.step(int(Action.STOP))
+    assert env.unwrapped.world.t == 1
+
+
+def test_aec_env_after_the_end() -> None:
+    env = mirl_env.env(map="hallway-v1", max_steps=2)
+    env.reset(seed=0)
+    for agent in env.agent_iter():
+        _obs, _reward, terminated, truncated, _info = env.last()
+        if terminated or truncated:
+            with pytest.raises(ValueError, match=rf"{agent} is done: its step takes None"):
+                env.step(int(Action.STOP))
+            env.step(None)
+        else:
+            env.step(int(Action.STOP))
+    assert env.agents == []
+    with pytest.raises(RuntimeError, match=r"call reset\(\) first"):
+        env.step(None)  # PettingZoo's own wrapper would only warn
+    env.reset(seed=1)
+    env.step(int(Action.STOP))
+    assert env.agent_selection == "patroller_1"
+
+
 def test_parallel_env_max_cycles_alias() -> None:
     env = mirl_env.parallel_env(max_cycles=5)
     env.reset(seed=0, options={"patrollers": FAR_AWAY})

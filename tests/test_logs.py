@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -237,12 +238,36 @@ def test_bad_values_name_the_line_and_field(
     assert info.value.line == number
 
 
-def test_numbers_beyond_float_range_are_refused_where_typed(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("number", "old", "new"),
+    [
+        (1, '"observability": 0.3', '"observability": 1e400'),  # a typed field
+        (1, '"horizon": 50', '"horizon": 1e400'),  # inside the header's config, which is not typed
+        (4, '"reward": 1.5', '"reward": -1E+400'),  # inside the end record's info
+    ],
+)
+def test_numbers_beyond_float_range_are_refused_anywhere(tmp_path: Path, number: int, old: str, new: str) -> None:
+    """Python's json reads 1e400 as infinity, which the format forbids: refused, naming the line."""
+    path = tmp_path / "ep.jsonl"
+    write_log(path, n_steps=2)  # lines: header, two steps, end
+    text = path.read_text()
+    assert old in text.splitlines()[number - 1]
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(
+        LogError, match=rf"line {number}: number {re.escape(new.split(': ')[1])} is beyond a float's range"
+    ):
+        read_episode_log(path)
+
+
+def test_integers_too_long_for_python_are_refused_with_the_line(tmp_path: Path) -> None:
     path = tmp_path / "ep.jsonl"
     write_log(path, n_steps=2)
-    path.write_text(path.read_text().replace('"observability": 0.3', '"observability": 1e400', 1))
-    with pytest.raises(LogError, match=r"line 1: observability must be a finite number, got inf"):
+    path.write_text(path.read_text().replace('"horizon": 50', '"horizon": 1' + "0" * 5000, 1))
+    with pytest.raises(LogError, match=r"line 1: invalid JSON \(Exceeds the limit"):
         read_episode_log(path)
+
+
+def test_writer_refuses_nan_in_the_config(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"config must hold only JSON values, no NaN"):
         EpisodeLogWriter(tmp_path / "w.jsonl", **header_kwargs(config={"p": float("nan")}))
     assert not (tmp_path / "w.jsonl").exists()

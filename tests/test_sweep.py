@@ -335,15 +335,15 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
 
 
 def test_failed_trials_run_again_on_a_rerun_unless_no_retry(tmp_path, monkeypatch):
-    import mirl_learn.sweep as sweep
+    import mirl_learn.sweep.runs as runs
 
     spec = load_spec(_spec(tmp_path))
     out = tmp_path / "out"
-    real = sweep.run_trial
-    monkeypatch.setattr(sweep, "run_trial", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("flaky\ndisk")))
+    real = runs.run_trial
+    monkeypatch.setattr(runs, "run_trial", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("flaky\ndisk")))
     assert run_sweep(spec, out, progress=False)["failed"] == 4
     assert {r["error"] for r in read_results(out)} == {"RuntimeError: flaky | disk"}  # one line
-    monkeypatch.setattr(sweep, "run_trial", real)
+    monkeypatch.setattr(runs, "run_trial", real)
     assert run_sweep(spec, out, progress=False, retry=False)["ran"] == 0
     counts = run_sweep(spec, out, progress=False)
     assert (counts["already_done"], counts["ran"], counts["failed"]) == (0, 4, 0)

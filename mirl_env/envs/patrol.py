@@ -11,7 +11,7 @@ import numpy.typing as npt
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from mirl_env.config import EnvConfig
@@ -71,7 +71,8 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ## Episode End
 
     All agents terminate when the subject reaches a goal or is detected; all are truncated
-    at ``max_steps``.
+    at ``max_steps``. Then :meth:`step` raises ``RuntimeError`` until :meth:`reset`. The AEC
+    form (:func:`env`) checks each action on its agent's own turn.
 
     ## Infos
 
@@ -242,11 +243,40 @@ def parallel_env(
     return PatrolParallelEnv(map=map, config=config, render_mode=render_mode, **overrides)
 
 
+class _CheckedAEC(parallel_to_aec_wrapper):
+    """PettingZoo's conversion of the parallel env to turns, checking each action as it is given.
+
+    The conversion collects a whole cycle of actions and hands them to the parallel
+    :meth:`PatrolParallelEnv.step` at the last agent's turn, so a bad action of the first
+    agent would be reported on another agent's turn: here it is refused on its own, naming
+    its agent, and nothing is recorded."""
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            if action is not None:
+                raise ValueError(f"{agent} is done: its step takes None (PettingZoo's dead step), got {action!r}")
+        else:
+            check_action(action, agent)
+        super().step(action)
+
+
+class _OrderEnforcing(OrderEnforcingWrapper):
+    """PettingZoo's checks of the order of calls, where a step after every agent has taken its
+    final step is an error (PettingZoo only warns and does nothing), as in the parallel env."""
+
+    def step(self, action: Any) -> None:
+        if self._has_reset and not self.agents:
+            raise RuntimeError("step() called after every agent finished the episode; call reset() first")
+        super().step(action)
+
+
 def env(
     map: str | None = "hallway",
     config: str | Path | EnvConfig | None = None,
     render_mode: str | None = None,
     **overrides: Any,
 ) -> OrderEnforcingWrapper:
-    """The AEC form of :func:`parallel_env` (agents act in turn; PettingZoo's conversion)."""
-    return parallel_to_aec(parallel_env(map=map, config=config, render_mode=render_mode, **overrides))
+    """The AEC form of :func:`parallel_env` (agents act in turn; PettingZoo's conversion, with
+    each action checked on its agent's turn)."""
+    return _OrderEnforcing(_CheckedAEC(parallel_env(map=map, config=config, render_mode=render_mode, **overrides)))

@@ -65,7 +65,8 @@ class PenetrateEnv(gym.Env):
 
     Terminated when L reaches a goal or is detected (a patroller within 3 cells, L inside
     its 90 degree forward field of view, clear line of sight). Truncated at ``max_steps``
-    (hallway 400, office 600).
+    (hallway 400, office 600). After either, :meth:`step` raises ``RuntimeError`` until
+    :meth:`reset`.
 
     ## Info
 
@@ -116,6 +117,7 @@ class PenetrateEnv(gym.Env):
         self._renderer = Renderer(render_mode, f"mirl: {self.config.name}")
         self.observation_space = subject_space(self.world.n)
         self.action_space = spaces.Discrete(N_ACTIONS)
+        self._ended = False  # the episode terminated or was truncated: step() waits for reset()
 
     @property
     def observability(self) -> float | None:
@@ -134,14 +136,18 @@ class PenetrateEnv(gym.Env):
                 )
             poses = [self.model.patroller.pose(*p) for p in given]
         self.world.reset(self.np_random, patroller_poses=poses)
+        self._ended = False
         return subject_observation(self.world), self._info(False)
 
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._ended:
+            raise RuntimeError("step() called after the episode terminated or was truncated; call reset() first")
         world = self.world
         result = world.step(None, check_action(action, "the subject"))
         sc = self.config.subject
         reward = sc.detection_reward if result.detected else sc.goal_reward if result.at_goal else 0.0
         terminated = result.detected or result.at_goal
+        self._ended = terminated or result.truncated
         if self.render_mode == "human":
             self.render()
         return subject_observation(world), reward, terminated, result.truncated, self._info(bool(result.interactions))

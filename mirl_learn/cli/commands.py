@@ -12,7 +12,7 @@ from mirl_env.config import EnvConfig
 from mirl_env.constants import Action
 from mirl_env.logs import LogError, read_episode_log
 from mirl_env.render import write_gif
-from mirl_env.rollout import run_episode
+from mirl_env.rollout import log_differences, run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.cli import reports
 from mirl_learn.errors import UsageError
@@ -90,22 +90,35 @@ def cmd_record(args: argparse.Namespace) -> int:
     cfg = _config(args)
     model = world_model(cfg)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-
-    written = skipped = 0
-    for i in tqdm(range(args.episodes), desc="recording", unit="episode", disable=args.quiet):
+    steps = cfg.max_steps if args.steps is None else args.steps
+    todo = []
+    for i in range(args.episodes):  # before any work: which episodes are done, and were they recorded so?
         path = out / f"episode-{i:05d}.jsonl"
         if path.exists() and not args.overwrite:
             try:
-                if read_episode_log(path).outcome is not None:
-                    skipped += 1
-                    continue
+                log = read_episode_log(path)
             except LogError:
-                pass  # a torn log from an interrupted run: record it again
-        run_episode(model, seed=record_seed(args.seed, i), max_steps=args.steps, log_path=path, overwrite=True)
-        written += 1
-    print(reports.record(written, skipped, args.steps or cfg.max_steps, str(out)))
+                log = None  # a torn log from an interrupted run: record it again
+            if log is not None and log.outcome is not None:
+                seed = record_seed(args.seed, i)
+                differ = [
+                    d.replace(f"(now {seed})", f"(now {seed}: episode {i} of --seed {args.seed})")
+                    for d in log_differences(log, model, seed=seed, max_steps=steps)
+                ]
+                if differ:
+                    raise UsageError(
+                        f"{path} was recorded with other arguments: {'; '.join(differ)}; "
+                        "record into another --out, or pass --overwrite to record it again"
+                    )
+                continue
+        todo.append(i)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    for i in tqdm(todo, desc="recording", unit="episode", disable=args.quiet):
+        path = out / f"episode-{i:05d}.jsonl"
+        run_episode(model, seed=record_seed(args.seed, i), max_steps=steps, log_path=path, overwrite=True)
+    print(reports.record(len(todo), args.episodes - len(todo), steps, str(out)))
     return 0
 
 

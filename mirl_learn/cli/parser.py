@@ -19,7 +19,13 @@ from mirl_learn.cli.commands import (
     cmd_train_rl,
 )
 
-__all__ = ["build_parser"]
+__all__ = ["CONFIG_RULE", "build_parser"]
+
+#: What a --config argument means (mirl_env.config.load_config).
+CONFIG_RULE = (
+    "A word without / and without .yaml or .yml is always a shipped config (write ./NAME for a file NAME in "
+    "the working directory); anything else is a path. A config's map paths are relative to its own file."
+)
 
 
 def _observability(text: str) -> float:
@@ -111,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--config",
             default="hallway-v1",
-            help="a shipped config name or a YAML path (default: hallway-v1, the v1 world; hallway is v0)",
+            help=f"a shipped config name or a YAML path (default: hallway-v1, the v1 world; hallway is v0). {CONFIG_RULE}",
         )
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
@@ -143,7 +149,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fit", help="learn the patrollers' rewards from episode logs")
     p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world")
-    p.add_argument("--config", default=None, help="config of the world (default: the one in the first log's header)")
+    p.add_argument(
+        "--config",
+        default=None,
+        help=f"config of the world (default: the one in the first log's header). {CONFIG_RULE}",
+    )
     p.add_argument("--method", default="mirl-interaction", choices=["mirl", "mirl-interaction"])
     p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -251,7 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     world_args(p)
     p.add_argument("--episodes", type=_nonneg, default=1, help="number of episodes (default 1)")
     p.add_argument("--steps", type=_nonneg, default=None, help="steps per episode (default: the config's max_steps)")
-    p.add_argument("--out", required=True, help="directory for episode-NNNNN.jsonl files")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="directory for episode-NNNNN.jsonl files; a rerun skips the complete ones, and refuses one recorded "
+        "with other arguments (config, map, observability, seed, steps)",
+    )
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_record)

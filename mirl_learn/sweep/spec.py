@@ -1,0 +1,246 @@
+"""A sweep spec: its factors, its validation (sizes, types, repeats, method options) and
+its columns."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictInt,
+    StrictStr,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from mirl_env.config import ConfigError
+from mirl_env.files import StrictYAMLError, load_strict_yaml
+from mirl_env.world import resolve_config
+from mirl_learn.errors import SpecError, UsageError
+from mirl_learn.methods import available_methods, get_method
+from mirl_learn.results import (
+    result_columns,
+)
+
+
+def spec_columns(spec: SweepSpec) -> list[str]:
+    """:func:`result_columns` of every agent of the spec's configs, in order of appearance (a
+    config that does not load adds none: its trials are recorded as errors)."""
+    agents: dict[str, None] = {}
+    for name in spec.factors.config:
+        agents |= dict.fromkeys(_agents_of(name))
+    return result_columns(list(agents))
+
+
+def _agents_of(config: str) -> tuple[str, ...]:
+    try:
+        return resolve_config(config=config).agent_names
+    except (ConfigError, OSError):
+        return ()
+
+
+#: The most trials one sweep may have: four times the paper's office sweep (24,000). A
+#: spec's trials are listed in memory before any runs (about 0.5 kB each); split a larger
+#: study into several specs.
+MAX_TRIALS = 100_000
+#: The largest sweep spec file read (a spec is a few hundred bytes).
+MAX_SPEC_BYTES = 1_000_000
+
+_Name = Annotated[StrictStr, Field(min_length=1, max_length=4096)]
+_Count = Annotated[StrictInt, Field(ge=1, le=10**9)]
+_Seed = Annotated[StrictInt, Field(ge=0, le=2**63 - 1)]
+_Scalar = Annotated[
+    StrictBool | StrictInt | Annotated[float, Field(allow_inf_nan=False, strict=True)] | _Name | None,
+    Field(union_mode="left_to_right"),
+]
+#: The types of the shipped methods' options in a spec; another method's options are
+#: checked by name against the method itself and must be scalars (a bool, number, string or null).
+OPTION_TYPES: dict[str, dict[str, Any]] = {
+    "mirl": {"max_evaluations": _Count},
+    "mirl-interaction": {"max_evaluations": _Count, "rollouts_per_candidate": _Count, "seed": _Seed},
+    "rl": {"model": _Name, "deterministic": StrictBool},
+}
+
+
+def _no_repeats(values: list[Any]) -> list[Any]:
+    seen: set[Any] = set()
+    for v in values:
+        if v in seen:
+            raise ValueError(f"lists {v!r} more than once (each value gives its own trials)")
+        seen.add(v)
+    return values
+
+
+def _no_bools(values: list[Any]) -> list[Any]:
+    if any(isinstance(v, bool) for v in values):
+        raise ValueError(f"expected numbers, got {values}")
+    return values
+
+
+class Factors(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    config: list[_Name] = Field(min_length=1)
+    method: list[_Name] = Field(min_length=1)
+    observability: list[float | None] = Field(min_length=1)
+    observe_steps: list[StrictInt] = Field(min_length=1)
+    #: Episode limits (observation included); null keeps each config's ``max_steps``.
+    max_steps: list[StrictInt | None] = Field(default=[None], min_length=1)
+
+    @field_validator("observability", mode="before")
+    @classmethod
+    def _numbers(cls, v: Any) -> Any:
+        return _no_bools(v) if isinstance(v, list) else v
+
+    @field_validator("config", "method", "observability", "observe_steps", "max_steps")
+    @classmethod
+    def _distinct(cls, v: list[Any]) -> list[Any]:
+        return _no_repeats(v)
+
+    @field_validator("observability")
+    @classmethod
+    def _obs(cls, v: list[float | None]) -> list[float | None]:
+        for x in v:
+            if x is not None and not 0.0 <= x <= 1.0:
+                raise ValueError(f"observability values must be in [0, 1] or null, got {x}")
+        return v
+
+    @field_validator("observe_steps")
+    @classmethod
+    def _steps(cls, v: list[int]) -> list[int]:
+        if any(x < 0 or x > 10**7 for x in v):
+            raise ValueError(f"observe_steps must be in [0, 10000000], got {v}")
+        return v
+
+    @field_validator("max_steps")
+    @classmethod
+    def _limits(cls, v: list[int | None]) -> list[int | None]:
+        if any(x is not None and not 1 <= x <= 10**7 for x in v):
+            raise ValueError(f"max_steps must be in [1, 10000000] or null, got {v}")
+        return v
+
+
+class SweepSpec(BaseModel):
+    """A validated sweep spec."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: Annotated[StrictStr, Field(min_length=1, max_length=200)]
+    root_seed: _Seed = 0
+    runs_per_point: Annotated[StrictInt, Field(ge=1)]
+    factors: Factors
+    #: Extra options per method (e.g. ``rl: {model: runs/rl/ppo}``), typed by :data:`OPTION_TYPES`.
+    method_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+    @field_validator("factors")
+    @classmethod
+    def _methods(cls, v: Factors) -> Factors:
+        unknown = [m for m in v.method if m not in available_methods()]
+        if unknown:
+            raise ValueError(f"unknown methods {unknown}; available: {available_methods()}")
+        return v
+
+    @field_validator("runs_per_point", mode="before")
+    @classmethod
+    def _whole(cls, v: Any) -> Any:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(
+                f"runs_per_point must be a whole number such as 200, got {v!r} (YAML reads 1e9 as text); "
+                f"a sweep has at most {MAX_TRIALS:,} trials"
+            )
+        return v
+
+    @field_validator("method_options", mode="before")
+    @classmethod
+    def _options_shape(cls, v: Any) -> Any:
+        if isinstance(v, dict) and len(v) > 64:
+            raise ValueError(f"options for {len(v)} methods; a sweep has at most 64")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self) -> SweepSpec:
+        f = self.factors
+        n = len(f.config) * len(f.method) * len(f.observability) * len(f.observe_steps) * len(f.max_steps)
+        if n * self.runs_per_point > MAX_TRIALS:
+            raise ValueError(
+                f"runs_per_point {self.runs_per_point} x {n} points = {n * self.runs_per_point} trials; a sweep has at "
+                f"most {MAX_TRIALS:,} (split it into several specs)"
+            )
+        for method in self.method_options:
+            if method not in f.method:
+                raise ValueError(f"method_options.{method}: not a method of this sweep (factors.method: {f.method})")
+        for method in f.method:
+            _check_options(method, self.method_options.get(method, {}))
+        return self
+
+
+def _check_options(method: str, options: dict[str, Any]) -> None:
+    """ValueError unless ``options`` are ones ``method`` takes, of their types (and enough for it)."""
+    if len(options) > 64:
+        raise ValueError(f"method_options.{method}: {len(options)} options; a method takes at most 64")
+    types = OPTION_TYPES.get(method)
+    for key, value in options.items():
+        kind: Any = _Scalar if types is None else types.get(key)
+        if kind is None:
+            raise ValueError(f"method_options.{method}: {method} has no option {key!r}; it takes {sorted(types or {})}")
+        try:
+            TypeAdapter(kind).validate_python(value)
+        except ValidationError as exc:
+            msg = exc.errors()[0]["msg"]
+            raise ValueError(f"method_options.{method}.{key}: {msg} (got {type(value).__name__})") from None
+    try:
+        get_method(method, **options)  # the method's own check of the names (and e.g. rl's required model)
+    except UsageError as exc:
+        raise ValueError(f"method_options.{method}: {exc}") from None
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec. Raises SpecError naming the file (and line or field)."""
+    path = Path(path)
+    if not path.exists():
+        raise SpecError(f"{path}: no such sweep spec")
+    if path.is_dir():
+        raise SpecError(f"{path}: a directory, not a sweep spec")
+    if path.stat().st_size > MAX_SPEC_BYTES:
+        raise SpecError(f"{path}: {path.stat().st_size} bytes; a sweep spec is at most {MAX_SPEC_BYTES:,}")
+    try:
+        data = load_strict_yaml(path.read_text(encoding="utf-8"), what="a sweep spec")
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{path}: not UTF-8 text ({exc.reason})") from None
+    except StrictYAMLError as exc:
+        raise SpecError(f"{path}, line {exc.line}: {exc}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f", line {mark.line + 1}" if mark else ""
+        raise SpecError(f"{path}{where}: not valid YAML") from None
+    if not isinstance(data, dict):
+        raise SpecError(f"{path}: a sweep spec must be a mapping of fields")
+    return _validate(data, str(path))
+
+
+def _validate(data: dict[str, Any], where: str) -> SweepSpec:
+    try:
+        return SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        lines = []
+        for e in exc.errors():
+            loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+            msg = e["msg"].removeprefix("Value error, ")
+            lines.append(f"{where}: {loc}: {msg}" if loc else f"{where}: {msg}")
+        raise SpecError("; ".join(lines)) from None
+
+
+def with_runs_per_point(spec: SweepSpec, runs: int) -> SweepSpec:
+    """``spec`` with another ``runs_per_point`` (the first ``runs`` runs of each point: the same
+    trials, ids and seeds), validated again (UsageError naming ``--runs-per-point``)."""
+    try:
+        return _validate({**spec.model_dump(mode="json"), "runs_per_point": runs}, "--runs-per-point")
+    except SpecError as exc:
+        raise UsageError(str(exc)) from None
