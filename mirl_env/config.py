@@ -18,11 +18,10 @@ import os
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mirl_env.constants import Action
-from mirl_env.files import StrictYAMLError, load_strict_yaml
+from mirl_env.files import read_yaml_mapping
 from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_equilibrium
 from mirl_env.maps import config_dir, is_shipped_name, map_path
 
@@ -354,18 +353,7 @@ def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     is made relative to the file that gives it."""
     if path.resolve() in chain:
         raise ConfigError(f"{path}: extends: a cycle ({' -> '.join(str(p) for p in (*chain, path.resolve()))})")
-    try:
-        data = load_strict_yaml(path.read_text(encoding="utf-8"), what="a config")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except StrictYAMLError as exc:
-        raise ConfigError(f"{path}, line {exc.line}: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a config must be a mapping of fields, got {type(data).__name__}")
+    data = read_yaml_mapping(path, what="a config", error=ConfigError)
     map_ref = data.get("map")
     if isinstance(map_ref, str) and not is_shipped_name(map_ref, (".txt",)) and not Path(map_ref).is_absolute():
         data["map"] = str(path.parent / map_ref)

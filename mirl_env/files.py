@@ -13,7 +13,7 @@ from typing import IO, Any
 
 import yaml
 
-__all__ = ["StrictYAMLError", "atomic_open", "load_strict_yaml"]
+__all__ = ["StrictYAMLError", "atomic_open", "load_strict_yaml", "read_yaml_mapping"]
 
 
 @contextlib.contextmanager
@@ -83,3 +83,22 @@ def load_strict_yaml(text: str, *, what: str) -> Any:
         return loader.get_single_data()
     finally:
         loader.dispose()
+
+
+def read_yaml_mapping(path: Path, *, what: str, error: type[Exception]) -> dict[str, Any]:
+    """The mapping in the YAML file ``path`` (:func:`load_strict_yaml`'s rules), or ``error``
+    with one line naming the file (and line): not UTF-8, a repeated key or an alias, not
+    valid YAML, or not a mapping. ``what`` names the kind of file ("a config")."""
+    try:
+        data = load_strict_yaml(path.read_text(encoding="utf-8"), what=what)
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except StrictYAMLError as exc:
+        raise error(f"{path}, line {exc.line}: {exc}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise error(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    if not isinstance(data, dict):
+        raise error(f"{path}: {what} must be a mapping of fields, got {type(data).__name__}")
+    return data

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -21,7 +20,7 @@ from pydantic import (
 )
 
 from mirl_env.config import ConfigError
-from mirl_env.files import StrictYAMLError, load_strict_yaml
+from mirl_env.files import read_yaml_mapping
 from mirl_env.world import resolve_config
 from mirl_learn.errors import SpecError, UsageError
 from mirl_learn.methods import available_methods, get_method
@@ -210,18 +209,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise SpecError(f"{path}: a directory, not a sweep spec")
     if path.stat().st_size > MAX_SPEC_BYTES:
         raise SpecError(f"{path}: {path.stat().st_size} bytes; a sweep spec is at most {MAX_SPEC_BYTES:,}")
-    try:
-        data = load_strict_yaml(path.read_text(encoding="utf-8"), what="a sweep spec")
-    except UnicodeDecodeError as exc:
-        raise SpecError(f"{path}: not UTF-8 text ({exc.reason})") from None
-    except StrictYAMLError as exc:
-        raise SpecError(f"{path}, line {exc.line}: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f", line {mark.line + 1}" if mark else ""
-        raise SpecError(f"{path}{where}: not valid YAML") from None
-    if not isinstance(data, dict):
-        raise SpecError(f"{path}: a sweep spec must be a mapping of fields")
+    data = read_yaml_mapping(path, what="a sweep spec", error=SpecError)
     return _validate(data, str(path))
 
 
