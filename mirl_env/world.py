@@ -251,7 +251,10 @@ class Interaction:
 
 @dataclass
 class StepResult:
-    """What one step did (plain Python values; the envs turn them into spaces and infos)."""
+    """What one step did (plain Python values; the envs turn them into spaces and infos).
+
+    ``subject_uniform`` is the uniform that turned the subject's intended action into the
+    executed one (what the subject's noise did this step, whatever it intended)."""
 
     intended: list[int]
     executed: list[int]
@@ -259,6 +262,7 @@ class StepResult:
     detected: bool
     at_goal: bool
     truncated: bool
+    subject_uniform: float = 0.0
 
 
 class PatrolWorld:
@@ -418,7 +422,8 @@ class PatrolWorld:
         self._observe()
         if self._cooldown:
             self._cooldown = {k: v - 1 for k, v in self._cooldown.items() if v > 1}
-        return StepResult(intended, executed, interactions, self.detected, self.at_goal, self.t >= self.max_steps)
+        truncated = self.t >= self.max_steps
+        return StepResult(intended, executed, interactions, self.detected, self.at_goal, truncated, u_s)
 
     def _trigger(self) -> None:
         free = [i for i in range(self.n) if self._in_macro[i] is None]

@@ -27,7 +27,6 @@ records whether its episode admits one at all (``TrialResult.bound``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -86,45 +85,25 @@ class Route:
         return self.t0 + len(self.actions)
 
 
-class _RecordingGenerator(np.random.Generator):
-    """``numpy.random.default_rng(seed)`` that keeps every block of uniforms it hands out."""
-
-    def __init__(self, seed: int):
-        super().__init__(np.random.PCG64(seed))  # default_rng(seed)'s bit generator
-        self.blocks: list[npt.NDArray[np.float64]] = []
-
-    def random(self, *args: Any, **kwargs: Any) -> Any:
-        out = super().random(*args, **kwargs)
-        self.blocks.append(np.array(out, dtype=np.float64).reshape(-1))
-        return out
-
-
 def realised_future(model: WorldModel, episode_seed: int, max_steps: int | None = None) -> EpisodeFuture:
     """The future of the episode seeded by ``episode_seed``, over ``max_steps`` steps (default
     the config's), replayed through :class:`~mirl_env.world.PatrolWorld` with L holding still.
 
-    The world's uniforms are recorded as its Generator hands them out; the subject's at each
-    step is found by the world's documented draw order (:class:`~mirl_env.world.PatrolWorld`):
-    at reset one per patroller without a fixed start, then per step one per patroller not
-    running a macro (those in a macro are the step's ``interactions``), then the subject's.
+    Each step reports the uniform that decided L's executed action
+    (``StepResult.subject_uniform``); those do not depend on what L intends, nor do the
+    patrollers' moves, so one replay gives the whole future.
     """
     T = model.config.max_steps if max_steps is None else int(max_steps)
     world = PatrolWorld(model)
-    rng = _RecordingGenerator(int(episode_seed))
-    world.reset(rng)
-    drawn = sum(model.config.patrollers.agents[a].start is None for a in model.agents)
+    world.reset(np.random.default_rng(int(episode_seed)))  # as mirl_env.rollout.run_episode seeds it
     poses = [list(world.patrollers)]
-    subject_at: list[int] = []
+    subject_uniforms: list[float] = []
     for _ in range(T):
         result = world.step(None, int(Action.STOP))
-        in_macro = {i for inter in result.interactions for i in inter.agents}
-        drawn += world.n - len(in_macro)
-        subject_at.append(drawn)
-        drawn += 1
+        subject_uniforms.append(result.subject_uniform)
         poses.append(list(world.patrollers))
-    stream = np.concatenate(rng.blocks) if rng.blocks else np.zeros(0)
     patrollers = np.array(poses, dtype=np.int64).reshape(T + 1, world.n)
-    uniforms = stream[np.array(subject_at, dtype=np.int64)]
+    uniforms = np.array(subject_uniforms, dtype=np.float64)
     for arr in (patrollers, uniforms):
         arr.setflags(write=False)
     return EpisodeFuture(seed=int(episode_seed), patrollers=patrollers, subject_uniforms=uniforms)
