@@ -265,8 +265,14 @@ class _OrderEnforcing(OrderEnforcingWrapper):
     """PettingZoo's checks of the order of calls, where a step after every agent has taken its
     final step is an error (PettingZoo only warns and does nothing), as in the parallel env."""
 
+    _started = False  # reset() was called (our own flag: PettingZoo's is private)
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
+        self._started = True
+        super().reset(seed=seed, options=options)
+
     def step(self, action: Any) -> None:
-        if self._has_reset and not self.agents:
+        if self._started and not self.agents:
             raise RuntimeError("step() called after every agent finished the episode; call reset() first")
         super().step(action)
 

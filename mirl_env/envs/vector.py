@@ -117,7 +117,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
     * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
       probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
       the noise is the world's own; the authors' reward features (boyd2, boydright),
-      discount 0.99; PettingZoo names the subject ``subject_0``.
+      discount 0.99 (the PettingZoo env of v1 names the subject ``subject_0``).
     * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
       0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
     """
