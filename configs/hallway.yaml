@@ -28,6 +28,7 @@ sensing:
   observability: null    # null: line of sight from S; or a fraction of patrolled cells
   detection_radius: 3.0  # "roughly within 3 cells of any patroller that faces it"
   fov_degrees: 90.0
+  moving_view: false     # true (the v2 worlds): once L leaves S, it sees by line of sight from its own cell
 
 subject:
   success: 0.95

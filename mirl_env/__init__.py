@@ -1,12 +1,15 @@
 """mirl_env: the patrol world of Bogert & Doshi (AAMAS 2014) as Gymnasium and PettingZoo envs.
 
-Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v1`` and
-``mirl/Penetrate-Office-v1`` (with a native vector env,
+Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v2`` and
+``mirl/Penetrate-Office-v2`` (with a native vector env,
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``) and the
-PettingZoo ids ``mirl/Patrol-Hallway-v1`` and ``mirl/Patrol-Office-v1`` (parallel and AEC),
-each on its shipped config (``configs/hallway-v1.yaml``, ``office-v1.yaml``: patrols that
-stall, the authors' rewards). The ``-v0`` ids stay registered on ``hallway.yaml`` and
-``office.yaml`` (the paper's uniform noise), with their behaviour unchanged.
+PettingZoo ids ``mirl/Patrol-Hallway-v2`` and ``mirl/Patrol-Office-v2`` (parallel and AEC),
+each on its shipped config (``configs/hallway-v2.yaml``, ``office-v2.yaml``: the v1 world
+in which L's view moves with it once it leaves S, line of sight from its own cell). The
+``-v1`` ids stay registered on ``hallway-v1.yaml`` and ``office-v1.yaml`` (patrols that
+stall, the authors' rewards, L's view always the one from S) and the ``-v0`` ids on
+``hallway.yaml`` and ``office.yaml`` (the paper's uniform noise), each with its behaviour
+unchanged (Gymnasium notes that an older version is out of date when it is made).
 """
 
 from __future__ import annotations
@@ -49,8 +52,9 @@ __all__ = [
 ]
 
 MAPS = {"Hallway": "hallway", "Office": "office"}
-#: The config behind each version of the ids: v0 the paper's noise, v1 stalling patrols.
-VERSIONS = {"v0": "{}", "v1": "{}-v1"}
+#: The config behind each version of the ids: v0 the paper's noise, v1 stalling patrols,
+#: v2 the v1 world with L's view moving with it.
+VERSIONS = {"v0": "{}", "v1": "{}-v1", "v2": "{}-v2"}
 
 
 def _register() -> None:

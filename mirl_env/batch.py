@@ -60,6 +60,9 @@ class BatchPatrol:
             (``model.execution_sampler``); L's projections pass ``model.model_sampler``.
     """
 
+    #: The per-world state arrays (what a copy or a resampling carries over).
+    _STATE = ("poses", "profile", "macro_step", "macro_strategy", "macro_length", "partner", "cooldown")
+
     def __init__(
         self,
         model: WorldModel,
@@ -165,16 +168,18 @@ class BatchPatrol:
         self.poses = np.where(active, moved, -1)
         return np.where(active, executed, -1), in_macro
 
+    def copy(self) -> BatchPatrol:
+        """An independent copy of every world (poses and interaction state), e.g. to forecast
+        from a filter's particles without disturbing them."""
+        other = object.__new__(BatchPatrol)
+        other.__dict__.update(self.__dict__)
+        for name in self._STATE:
+            setattr(other, name, getattr(self, name).copy())
+        return other
+
     def copy_worlds(self, dst: npt.ArrayLike, src: npt.ArrayLike) -> None:
         """Overwrite worlds ``dst`` with copies of worlds ``src`` (resampling)."""
         d, s = np.asarray(dst, dtype=np.int64), np.asarray(src, dtype=np.int64)
-        for arr in (
-            self.poses,
-            self.profile,
-            self.macro_step,
-            self.macro_strategy,
-            self.macro_length,
-            self.partner,
-            self.cooldown,
-        ):
+        for name in self._STATE:
+            arr = getattr(self, name)
             arr[d] = arr[s]

@@ -216,6 +216,12 @@ class SensingConfig(_Strict):
     detection_radius: Float = Field(3.0, ge=0.0)
     #: ...inside this forward field of view (degrees), with a clear line of sight.
     fov_degrees: Float = Field(90.0, gt=0.0, le=360.0)
+    #: Whether L's view moves with it (the v2 worlds): off S's cell, L sees patrollers on the
+    #: cells in line of sight from its own cell (every cell at observability 1); on S's cell,
+    #: the vantage view of ``observability``. False (v0, v1): always the vantage view. Left
+    #: out of a config's dump while False, so the configs of v0 and v1 dump (and hash) as
+    #: they did before the field existed.
+    moving_view: Bool = Field(False, exclude_if=lambda v: v is False)
 
 
 class SubjectConfig(_Strict):

@@ -139,7 +139,7 @@ class HeaderRecord(BaseModel):
     config: dict[str, Any]
     seed: StrictInt | None
     agents: Annotated[list[Name], Field(min_length=1), AfterValidator(_distinct)]
-    visible_cells: list[Cell]
+    visible_cells: list[Cell]  # L's vantage view (from S); with a moving view, sightings may lie outside it
     observability: Annotated[StrictFloat, Field(allow_inf_nan=False)] | None = None  # an int is taken too
     created: Annotated[StrictStr, AfterValidator(_iso_time)]
 

@@ -100,6 +100,8 @@ def run_episode(
     world.reset(np.random.default_rng(seed))
     limit = model.config.max_steps if max_steps is None else max_steps
     names = list(model.agents)
+    # the log records the vantage view (from S); with sensing.moving_view, L's sightings off S
+    # come from its own cell's view and may lie outside it (docs/log-format.md)
     visible = np.argwhere(model.visible(world.observability))
     writer = None
     if log_path is not None:
@@ -218,7 +220,7 @@ def _frame(world: PatrolWorld, overlay: Callable[[PatrolWorld], dict[str, Any]] 
         world.model.grid_map,
         patrollers=[world.pose_rc(p) for p in world.patrollers],
         subject=world.pose_rc(world.subject, subject=True),
-        visible=world.model.visible(world.observability),
+        visible=world.visible_now,
         detected=world.detected,
         **(overlay(world) if overlay else {}),
     )
@@ -229,7 +231,7 @@ def _text(world: PatrolWorld) -> str:
         world.model.grid_map,
         patrollers=[world.pose_rc(p) for p in world.patrollers],
         subject=world.pose_rc(world.subject, subject=True),
-        visible=world.model.visible(world.observability),
+        visible=world.visible_now,
         detected=world.detected,
     )
 

@@ -1,4 +1,5 @@
-"""Sensing, compiled once per map: what L sees from its vantage point, and who detects L.
+"""Sensing, compiled once per map: what L sees (from its vantage point, and from any cell),
+and who detects L.
 
 * :func:`line_of_sight` is the one sight rule: the segment between two cell centres must
   not touch a wall cell (its closed square); grazing a wall's corner counts as blocked.
@@ -6,6 +7,9 @@
   ``S`` by line of sight, nearest first, then the rest grown outward along the hallways.
   A degree of observability ``f`` makes the first ``round(f * n)`` of them visible (and
   only them; ``f = 1`` makes every cell visible).
+* :func:`sight_table` gives ``sight[cs, c]``: whether L on subject cell ``cs`` sees a
+  patroller on patroller cell ``c`` by :func:`line_of_sight` (omnidirectional, unlimited
+  range): the view that moves with L in the v2 worlds (``sensing.moving_view``).
 * :func:`detection_table` gives ``detects[pose, cell]``: a patroller in ``pose`` detects
   the subject at ``cell`` when it is within ``radius`` (Euclidean, in cells), inside the
   patroller's forward field of view, with a clear line of sight.
@@ -23,7 +27,7 @@ from mirl_env.constants import GOAL, HALLWAY, HEADING_DELTA, N_HEADINGS, WALL
 from mirl_env.maps import GridMap
 from mirl_env.model import Motion
 
-__all__ = ["detection_table", "line_of_sight", "visibility_order", "visible_cells"]
+__all__ = ["detection_table", "line_of_sight", "sight_table", "visibility_order", "visible_cells"]
 
 _EPS = 1e-9
 
@@ -61,6 +65,15 @@ def line_of_sight(
         n = int(np.ceil(np.abs(d).max() * 2)) + 1
         s = np.linspace(0.0, 1.0, n + 1)[None, :, None]  # (1, K, 1)
         pts = np.rint(pa[:, None, :] + s * d[:, None, :]).astype(np.int64)  # (N, K, 2) nearest cells
+        # a sample point lies in its nearest cell's closed square: a wall there blocks for sure
+        on_wall = padded[np.clip(pts[..., 0] + 1, 0, h + 1), np.clip(pts[..., 1] + 1, 0, w + 1)]
+        on_wall &= ~((pts == pa[:, None, :]).all(-1) | (pts == pb[:, None, :]).all(-1))
+        blocked = on_wall.any(axis=1)
+        out[lo + np.flatnonzero(blocked)] = False
+        open_ = np.flatnonzero(~blocked)  # the rest: every square the segment may touch, exactly
+        if not len(open_):
+            continue
+        pa, pb, d, pts = pa[open_], pb[open_], d[open_], pts[open_]
         cand = (pts[:, :, None, :] + offsets[None, None]).reshape(len(pa), -1, 2)  # (N, K*9, 2)
         is_wall = padded[np.clip(cand[..., 0] + 1, 0, h + 1), np.clip(cand[..., 1] + 1, 0, w + 1)]
         own = (cand == pa[:, None, :]).all(-1) | (cand == pb[:, None, :]).all(-1)
@@ -69,7 +82,7 @@ def line_of_sight(
         if not len(rows):
             continue
         hit = _touches(pa[rows].astype(np.float64), d[rows], cand[rows].astype(np.float64)) & is_wall[rows]
-        out[lo + rows] = ~hit.any(axis=1)
+        out[lo + open_[rows]] = ~hit.any(axis=1)
     return out
 
 
@@ -158,6 +171,44 @@ def visible_cells(grid_map: GridMap, observability: float | None = None) -> npt.
     k = round(observability * len(order))
     visible[order[:k, 0], order[:k, 1]] = True
     return visible
+
+
+def sight_table(grid_map: GridMap, subject: Motion, patroller: Motion, *, block: int = 65536) -> sp.csr_matrix:
+    """``sight[cs, c]``: sparse bool (Cs, C), whether L standing on subject cell ``cs`` sees a
+    patroller standing on patroller cell ``c``.
+
+    The rule is :func:`line_of_sight` between the two cell centres (the segment from
+    ``cs`` to ``c``), in every direction and at any range; a cell always sees itself. It
+    holds every pair, so it costs O(Cs C) sight tests: fine on the shipped maps (69 x 31 and
+    197 x 196 pairs), not on generated floors of tens of thousands of cells.
+
+    Args:
+        grid_map: the map (its walls block sight).
+        subject, patroller: the motion tables whose cells index the rows and the columns.
+        block: how many pairs to test at once (bounds the memory).
+    """
+    wall = grid_map.chars == WALL
+    Cs, C = subject.n_cells, patroller.n_cells
+    same = subject.cell_index[patroller.cells[:, 0], patroller.cells[:, 1]]  # (C,) subject cell of c, or -1
+    rows_out: list[npt.NDArray[np.int64]] = []
+    cols_out: list[npt.NDArray[np.int64]] = []
+    step = max(1, block // max(C, 1))
+    for lo in range(0, Cs, step):
+        rows = np.arange(lo, min(lo + step, Cs))
+        r = np.repeat(rows, C)
+        c = np.tile(np.arange(C), len(rows))
+        a, b = subject.cells[r], patroller.cells[c]
+        order = np.argsort(np.abs(b - a).max(axis=1), kind="stable")  # similar lengths share a chunk
+        clear = np.empty(len(r), dtype=bool)
+        clear[order] = line_of_sight(wall, a[order], b[order], chunk=1024)
+        clear |= same[c] == r
+        rows_out.append(r[clear])
+        cols_out.append(c[clear])
+    rows_all = np.concatenate(rows_out) if rows_out else np.zeros(0, dtype=np.int64)
+    cols_all = np.concatenate(cols_out) if cols_out else np.zeros(0, dtype=np.int64)
+    table = sp.csr_matrix((np.ones(len(rows_all), dtype=bool), (rows_all, cols_all)), shape=(Cs, C), dtype=bool)
+    table.sum_duplicates()
+    return table
 
 
 def detection_table(

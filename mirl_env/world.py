@@ -2,7 +2,8 @@
 
 :class:`WorldModel` compiles a config once: the patrollers' and subject's motion tables,
 the transition matrix, reward features and true policies, the interaction trigger, the
-detection table and what L sees. :class:`PatrolWorld` steps it. Both envs are thin
+detection table and what L sees (its vantage view from ``S`` and the sight table of every
+cell, for the v2 worlds' moving view). :class:`PatrolWorld` steps it. Both envs are thin
 adapters over :class:`PatrolWorld`, and mirl_learn reads the same :class:`WorldModel`.
 
 The step, in order: patrollers that face each other within range start an interaction
@@ -32,7 +33,7 @@ from mirl_env.interaction import InteractionRule, compile_interaction
 from mirl_env.maps import GridMap, MapError, load_map
 from mirl_env.mdp import value_iteration
 from mirl_env.model import Motion, NoiseSampler, action_noise, compile_motion
-from mirl_env.sensing import detection_table, visible_cells
+from mirl_env.sensing import detection_table, sight_table, visible_cells
 
 __all__ = ["Interaction", "PatrolWorld", "StepResult", "WorldModel", "resolve_config", "world_model"]
 
@@ -73,6 +74,11 @@ class WorldModel:
         true_policy: ``true_policy[n, p]``, (N, P), the greedy (value-iteration) policy.
         interaction: the corridor interaction rule (trigger table, macros, cooldown).
         detects: ``detects[p, cs]``, sparse bool (P, Cs).
+        sight: ``sight[cs, c]``, sparse bool (Cs, C): whether L on subject cell ``cs`` sees a
+            patroller on patroller cell ``c`` (line of sight between the centres, any
+            direction and range; :func:`~mirl_env.sensing.sight_table`). Compiled with the
+            model when ``sensing.moving_view`` is on, else on first use (it holds every
+            pair of cells, too many on large generated floors).
         patrol_start_poses: (M,) patroller poses on hallway cells, where episodes start.
         subject_start: the subject's start pose.
         goal_cells: subject cell ids of the goals.
@@ -92,7 +98,10 @@ class WorldModel:
     patrol_start_poses: npt.NDArray[np.int64]
     subject_start: int
     goal_cells: frozenset[int]
-    _visible_cache: dict[float | None, npt.NDArray[np.bool_]] = field(default_factory=dict, repr=False)
+    _visible_cache: dict[tuple[float | None, int | None], npt.NDArray[np.bool_]] = field(
+        default_factory=dict, repr=False
+    )
+    _seen_cache: dict[tuple[float | None, int | None], npt.NDArray[np.bool_]] = field(default_factory=dict, repr=False)
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -141,18 +150,73 @@ class WorldModel:
         M = len(self.patrol_start_poses)
         return self.patrol_start_poses[(np.asarray(u) * M).astype(np.int64)]
 
-    def visible(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
-        """``visible[row, col]``, (H, W): where L sees a patroller at this observability."""
-        if observability not in self._visible_cache:
-            v = visible_cells(self.grid_map, observability)
-            v.setflags(write=False)
-            self._visible_cache[observability] = v
-        return self._visible_cache[observability]
+    @functools.cached_property
+    def sight(self) -> sp.csr_matrix:
+        """``sight[cs, c]``, sparse bool (Cs, C): see the class docstring."""
+        table = sight_table(self.grid_map, self.subject, self.patroller)
+        for arr in (table.data, table.indices, table.indptr):
+            arr.setflags(write=False)
+        return table
 
-    def visible_patroller_cells(self, observability: float | None = None) -> npt.NDArray[np.bool_]:
-        """``seen[c]``, (C,): whether L sees a patroller standing on patroller cell ``c``."""
-        v = self.visible(observability)
-        return v[self.patroller.cells[:, 0], self.patroller.cells[:, 1]]
+    @property
+    def start_cell(self) -> int:
+        """The subject cell id of ``S``."""
+        return int(self.subject.pose_cell[self.subject_start])
+
+    def view_cell(self, observability: float | None = None, pose: int | None = None) -> int | None:
+        """Whose view L has in subject ``pose`` (None: at ``S``): None for the vantage view of
+        ``observability``, else the subject cell it sees from (the one rule of
+        :meth:`visible`). The vantage view unless ``sensing.moving_view`` is on, ``pose``
+        is off S's cell and ``observability`` is below 1."""
+        if observability is not None and not 0.0 <= observability <= 1.0:
+            raise ValueError(f"observability must be in [0, 1], got {observability}")
+        if pose is None:
+            return None
+        if isinstance(pose, bool) or not isinstance(pose, int | np.integer) or not 0 <= pose < self.subject.n_poses:
+            raise ValueError(f"pose must be a subject pose id in 0..{self.subject.n_poses - 1} or None, got {pose!r}")
+        if not self.config.sensing.moving_view:
+            return None
+        cell = int(self.subject.pose_cell[pose])
+        if cell == self.start_cell or (observability is not None and observability >= 1.0):
+            return None
+        return cell
+
+    def visible(self, observability: float | None = None, pose: int | None = None) -> npt.NDArray[np.bool_]:
+        """``visible[row, col]``, (H, W), read-only: where L in subject ``pose`` (None: at
+        ``S``) sees a patroller at this observability.
+
+        At ``S`` (and always when ``sensing.moving_view`` is off, or at observability 1):
+        the vantage view (:func:`~mirl_env.sensing.visible_cells`: line of sight from S for
+        None, else the observability's set). With ``moving_view`` on and L off S's cell:
+        the patroller cells in :attr:`sight` of L's cell, and L's own cell."""
+        key = (observability, self.view_cell(observability, pose))
+        v = self._visible_cache.get(key)
+        if v is None:
+            cell = key[1]
+            if cell is None:
+                v = visible_cells(self.grid_map, observability)
+            else:
+                seen = self.sight.indices[self.sight.indptr[cell] : self.sight.indptr[cell + 1]]
+                v = np.zeros(self.grid_map.chars.shape, dtype=bool)
+                v[self.patroller.cells[seen, 0], self.patroller.cells[seen, 1]] = True
+                v[self.subject.cells[cell, 0], self.subject.cells[cell, 1]] = True
+            v.setflags(write=False)
+            self._visible_cache[key] = v
+        return v
+
+    def visible_patroller_cells(
+        self, observability: float | None = None, pose: int | None = None
+    ) -> npt.NDArray[np.bool_]:
+        """``seen[c]``, (C,), read-only: whether L in subject ``pose`` (None: at ``S``) sees a
+        patroller standing on patroller cell ``c``: :meth:`visible` on the patroller cells."""
+        key = (observability, self.view_cell(observability, pose))
+        seen = self._seen_cache.get(key)
+        if seen is None:
+            v = self.visible(observability, pose)
+            seen = v[self.patroller.cells[:, 0], self.patroller.cells[:, 1]]
+            seen.setflags(write=False)
+            self._seen_cache[key] = seen
+        return seen
 
     def reward(self, n: int) -> npt.NDArray[np.float64]:
         """``R[p, a]`` of patroller ``n``'s true reward, (P, A)."""
@@ -223,6 +287,8 @@ def _compile(config_json: str) -> WorldModel:
     )
     for arr in (phi, weights, true_Q, true_policy, start_poses):
         arr.setflags(write=False)
+    if config.sensing.moving_view:
+        _ = model.sight  # the moving view reads it at every step: compile it with the model
     return model
 
 
@@ -291,7 +357,12 @@ class PatrolWorld:
         self._partners = rule.partner_sets
         dt = model.detects
         self._detects = [frozenset(dt.indices[dt.indptr[p] : dt.indptr[p + 1]].tolist()) for p in range(dt.shape[0])]
-        self._seen_cell = model.visible_patroller_cells(self.observability).tolist()
+        self._seen_cell = model.visible_patroller_cells(self.observability).tolist()  # at S
+        # the moving view (sensing.moving_view): the seen cells of each subject cell, filled
+        # on L's first visit; None: the view never leaves S
+        self._views: list[list[bool] | None] | None = (
+            [None] * model.subject.n_cells if cfg.sensing.moving_view else None
+        )
         self._pose_cell = model.patroller.pose_cell.tolist()
         self._subject_cell = model.subject.pose_cell.tolist()
         self._rc_p: list[tuple[int, int, int]] = [(int(r), int(c), int(h)) for r, c, h in model.patroller.pose_rc]
@@ -357,12 +428,26 @@ class PatrolWorld:
         self._observe()
 
     def _observe(self) -> None:
+        seen_cell = self._seen_cell
+        if self._views is not None:  # the moving view: what L sees from its own cell
+            cell = self._subject_cell[self.subject]
+            view = self._views[cell]
+            if view is None:
+                view = self._views[cell] = self.model.visible_patroller_cells(self.observability, self.subject).tolist()
+            seen_cell = view
         for i, p in enumerate(self.patrollers):
-            s = self._seen_cell[self._pose_cell[p]]
+            s = seen_cell[self._pose_cell[p]]
             self.seen_now[i] = s
             if s:
                 self.last_seen[i] = p
                 self.last_seen_t[i] = self.t
+
+    @property
+    def visible_now(self) -> npt.NDArray[np.bool_]:
+        """``visible[row, col]``, (H, W), read-only: where L sees a patroller now (its vantage
+        view, or with ``sensing.moving_view`` the view from its current cell; see
+        :meth:`WorldModel.visible`)."""
+        return self.model.visible(self.observability, self.subject)
 
     def policy_actions(self) -> list[int]:
         """Each patroller's true-policy action in its current pose."""

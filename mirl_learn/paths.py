@@ -43,13 +43,13 @@ def shortest_path_policy(model: WorldModel, goals: frozenset[int] | None = None)
     """``pi[pose]``: an action that most shortens the noiseless path to a goal (or to the
     subject cells ``goals``), shape (Ps,).
 
-    Ties go to the lowest action index (FORWARD first). At a goal the action is STOP.
+    Ties go to the lowest action index (FORWARD first). On a target cell the action is STOP.
     """
     dist = goal_distance(model, goals)
     nxt = model.subject.next_pose
     after = dist[nxt]  # (Ps, A)
     pi = np.argmin(after, axis=1)
-    at_goal = np.isin(model.subject.pose_cell, sorted(model.goal_cells))
+    at_goal = np.isin(model.subject.pose_cell, sorted(model.goal_cells if goals is None else goals))
     pi[at_goal] = 1
     return pi
 

@@ -50,7 +50,17 @@ from mirl_env.constants import Action
 from mirl_env.model import Motion
 from mirl_learn.paths import path_poses, shortest_path_policy, walk
 
-__all__ = ["Plan", "SubjectModel", "WatchModel", "plan", "watch_from_poses"]
+__all__ = [
+    "Plan",
+    "RoutePlan",
+    "SubjectModel",
+    "WatchModel",
+    "caught_on",
+    "dense_detects",
+    "plan",
+    "plan_routes",
+    "watch_from_poses",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -377,28 +387,76 @@ def plan_routes(
     """
     roll = np.asarray(poses, dtype=np.int64)
     w = np.asarray(weights, dtype=np.float64)
-    B, T1, N = roll.shape
     start = model.subject_start if start_pose is None else int(start_pose)
-    detects = model.detects.toarray() if sp.issparse(model.detects) else np.asarray(model.detects, dtype=bool)
+    detects = dense_detects(model)
     goals = sorted(model.goal_cells)
     success = np.zeros((len(goals), window + 1))
     routes = []
+    waits = np.arange(window + 1)
     for g, goal in enumerate(goals):
         policy = shortest_path_policy(model, frozenset({goal}))
         route = path_poses(model, policy, start)
         routes.append((policy, route))
         cells = model.subject.pose_cell[route[1:]]  # L's cell at steps 1..L
-        L = len(cells)
-        taus = np.arange(window + 1)
-        times = taus[:, None] + np.arange(1, L + 1)[None, :]  # (W+1, L)
-        valid = times < T1
-        t_idx = np.minimum(times, T1 - 1)
-        caught = np.zeros((B, window + 1), dtype=bool)
-        for n in range(N):
-            pat = roll[:, t_idx, n]  # (B, W+1, L)
-            seen = detects[np.maximum(pat, 0), cells[None, None, :]] & (pat >= 0) & valid[None]
-            caught |= seen.any(axis=2)
-        success[g] = (w[:, None] * ~caught).sum(axis=0) * valid.all(axis=1)  # routes past the horizon score 0
+        caught, valid = caught_on(detects, roll, cells, waits=waits)
+        success[g] = (w[:, None] * ~caught).sum(axis=0) * valid  # routes past the horizon score 0
     best_g, best_tau = (int(i) for i in np.unravel_index(int(np.argmax(success)), success.shape))
     policy, route = routes[best_g]
     return RoutePlan(best_tau, goals[best_g], policy, route, success, float(success[best_g, best_tau]))
+
+
+def dense_detects(model: WatchModel) -> npt.NDArray[np.bool_]:
+    """``detects[p, c]``, (P, Cs) bool, dense (for gathers over rollouts)."""
+    raw = model.detects
+    if sp.issparse(raw):
+        return np.asarray(sp.csr_matrix(raw).toarray(), dtype=bool)
+    return np.asarray(raw, dtype=bool)
+
+
+def caught_on(
+    detects: npt.NDArray[np.bool_],
+    poses: npt.ArrayLike,
+    cells: npt.ArrayLike,
+    *,
+    waits: npt.ArrayLike,
+    offset: int = 0,
+    wait_cell: int | None = None,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """Whether L is seen on a timed route, rollout by rollout, for several waits before it.
+
+    L waits ``tau`` steps on ``wait_cell`` (its cells at index ``offset + 1 .. offset + tau``;
+    None: waiting is not watched, as at a hidden S), then walks ``cells`` (its cell at
+    index ``offset + tau + j`` is ``cells[j - 1]``, j = 1..L).
+
+    Args:
+        detects: ``detects[p, c]``, (P, Cs) bool (:func:`dense_detects`).
+        poses: ``poses[b, i, n]``, (B, T+1, N): patroller poses at index i (-1: inactive).
+        cells: (L,) subject cells of the walk.
+        waits: (W,) the waits ``tau`` to score.
+
+    Returns:
+        ``caught[b, w]``, (B, W) bool: some patroller detects L on that timed route in rollout
+        b; ``valid[w]``, (W,) bool: the route ends within the rollouts' horizon.
+    """
+    roll = np.asarray(poses, dtype=np.int64)
+    B, T1, N = roll.shape
+    route = np.asarray(cells, dtype=np.int64)
+    taus = np.asarray(waits, dtype=np.int64)
+    L = len(route)
+    times = offset + taus[:, None] + np.arange(1, L + 1)[None, :]  # (W, L)
+    valid = times < T1
+    t_idx = np.minimum(times, T1 - 1)
+    caught = np.zeros((B, len(taus)), dtype=bool)
+    for n in range(N):
+        pat = roll[:, t_idx, n]  # (B, W, L)
+        seen = detects[np.maximum(pat, 0), route[None, None, :]] & (pat >= 0) & valid[None]
+        caught |= seen.any(axis=2)
+    if wait_cell is not None and taus.max(initial=0) > 0:
+        # seen while waiting at index offset + 1 .. offset + tau: a running OR over the wait
+        k = np.arange(offset + 1, min(offset + int(taus.max()), T1 - 1) + 1)
+        pat = roll[:, k]  # (B, K, N)
+        watched = (detects[np.maximum(pat, 0), wait_cell] & (pat >= 0)).any(axis=2)  # (B, K)
+        ever = np.logical_or.accumulate(watched, axis=1) if len(k) else np.zeros((B, 0), dtype=bool)
+        ever = np.concatenate([np.zeros((B, 1), dtype=bool), ever], axis=1)  # ever[:, tau]: seen in the first tau
+        caught |= ever[:, np.minimum(taus, ever.shape[1] - 1)]
+    return caught, valid.all(axis=1)

@@ -1,12 +1,22 @@
 """The planning methods' shared policy: observe, model the patrollers, project, plan, go.
 
-The loop is the paper's (Sec. 4): observe for ``observe_steps`` steps, model the patrollers
-(:meth:`PlanningPolicy.learn`, the one thing the planning methods differ in), project them
-from their last sightings, plan over (pose, t); go at the best start time in the window if
-the start state's value is positive, else keep observing and try again, until the
-episode's time limit. While L waits it re-projects and re-plans every ``replan_every``
-steps (fresh sightings sharpen the projection; this is cheap) and models the patrollers
-again every ``relearn_every`` steps (with the longer record).
+Every planning method observes for ``observe_steps`` steps, models the patrollers
+(:meth:`PlanningPolicy.learn`, the one thing the planning methods differ in) and models
+them again every ``relearn_every`` steps while it waits on S (with the longer record).
+What it does with the model is the planner's (``SubjectSettings.planner``):
+
+* ``react`` (the default): the reacting subject of :mod:`mirl_learn.react`. From the first
+  decision on, a particle filter of the patrollers (started from their last sightings,
+  conditioned on what L did not see) follows every step's sightings; at every step L
+  forecasts from it and re-plans from where it stands: leave S when the forecast success of
+  going now passes the go threshold, and once out, go on, wait, or turn back to S. It
+  fits only while it has never left S (the paper's learner watches from its vantage
+  point; its filter still uses every later sighting).
+* ``routes`` and ``mdp``: the paper's loop (Sec. 4): project the patrollers from their last
+  sightings, plan over (pose, t) (shortest routes at every start time, or the time-indexed
+  MDP); go at the best start time in the window if the start state's value is positive,
+  else keep observing and try again every ``replan_every`` steps, until the episode's
+  time limit. Once L goes it follows the plan to the end.
 """
 
 from __future__ import annotations
@@ -24,7 +34,8 @@ from mirl_env.world import WorldModel
 from mirl_learn.learned import Learned
 from mirl_learn.observations import Observations, from_sightings
 from mirl_learn.planner import Plan, RoutePlan, plan, plan_routes, watch_from_poses
-from mirl_learn.projection import occupancy, simulate
+from mirl_learn.projection import Rollouts, Tracker, occupancy
+from mirl_learn.react import Decision, RouteBook, decide
 from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = ["PlanningPolicy", "cell_occupancy"]
@@ -103,8 +114,15 @@ class PlanningPolicy(SubjectPolicy):
         self.learn_seconds = 0.0
         self.plan_seconds = 0.0
         self.notes: list[str] = []
+        self.tracker: Tracker | None = None
+        self.routes: RouteBook | None = None
+        self.decision: Decision | None = None
+        self.left_start = False
+        self.go_value: float | None = None
 
     def act(self, view: SubjectView) -> int:
+        if self.settings.planner == "react":
+            return self._react(view)
         t = view.t
         if self.plan is None or self.plan_t0 is None:
             if t < self.next_decision:
@@ -126,42 +144,108 @@ class PlanningPolicy(SubjectPolicy):
             rounds=self.rounds,
             learn_seconds=self.learn_seconds,
             plan_seconds=self.plan_seconds,
-            plan_value=None if self.plan is None else self.plan.value,
+            plan_value=self.go_value
+            if self.settings.planner == "react"
+            else None
+            if self.plan is None
+            else self.plan.value,
             projection=self.projection,
             projection_t0=self.plan_t0 if self.projection is not None else None,
             notes=tuple(self.notes),
         )
 
-    def _decide(self, view: SubjectView) -> None:
-        model, s = self.model, self.settings
-        t = view.t
-        obs = from_sightings(model, view.sightings, view.visible)
+    def _refit(self, view: SubjectView) -> tuple[Learned, Observations]:
+        """The model of the patrollers at ``view`` (refit every ``relearn_every`` steps) and
+        the observations it came from (L's sightings from S, through the vantage view)."""
+        model, t = self.model, view.t
+        obs = from_sightings(model, view.sightings, model.visible(view.observability))
         t0 = time.perf_counter()
-        if self.learned is None or self.learned_at is None or t - self.learned_at >= s.relearn_every:
+        if self.learned is None or self.learned_at is None or t - self.learned_at >= self.settings.relearn_every:
             self.learned = self.learn(model, obs)
             self.learned_at = t
             self.rounds += 1
-        learned = self.learned
-        t1 = time.perf_counter()
-        self.learn_seconds += t1 - t0
-        self.notes.extend(n for n in learned.notes if n not in self.notes)
+        self.learn_seconds += time.perf_counter() - t0
+        self.notes.extend(n for n in self.learned.notes if n not in self.notes)
+        return self.learned, obs
+
+    def _project(
+        self, view: SubjectView, learned: Learned, obs: Observations, steps_ahead: int
+    ) -> tuple[Tracker, Rollouts, int]:
+        """Rollouts of the patrollers from their last sightings up to ``steps_ahead`` steps
+        after now, conditioned on what L did not see from S until now; the tracker is left at
+        the end, and ``begin`` is the rollouts' first time."""
+        model, t = self.model, view.t
         starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
         begin = min([st[1] for st in starts if st is not None], default=t)
-        horizon = s.window + s.plan_horizon
-        rollouts = simulate(
+        tracker = Tracker(
             model,
             learned.policies,
-            steps=t - begin + horizon,
-            n_rollouts=s.n_rollouts,
+            n_particles=self.settings.n_rollouts,
             rng=self.rng,
             starts=starts,
             t0=begin,
             equilibria=learned.equilibria or None,
             equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
             interactions=learned.interactions,
+        )
+        rollouts = tracker.run(
+            t - begin + steps_ahead,
             watched_cells=model.visible_patroller_cells(view.observability),
             condition_until=t,
         )
+        return tracker, rollouts, begin
+
+    def _react(self, view: SubjectView) -> int:
+        """The ``react`` planner's step (module doc)."""
+        model, s, t = self.model, self.settings, view.t
+        if self.tracker is None and t < self.next_decision:
+            return int(Action.STOP)
+        if self.routes is None:
+            self.routes = RouteBook(model)
+        on_start = self.routes.at_start(view.pose)
+        self.left_start |= not on_start
+        refit = self.learned_at is None or (not self.left_start and t - self.learned_at >= s.relearn_every)
+        t0 = time.perf_counter()
+        if self.tracker is None or refit:
+            learned, obs = self._refit(view)
+            t0 = time.perf_counter()
+            self.tracker, _, _ = self._project(view, learned, obs, 0)
+        else:
+            tracker = self.tracker
+            if tracker.t != t - 1:
+                raise RuntimeError(f"the react planner must act at every step: its filter is at {tracker.t}, now {t}")
+            tracker.step()
+            tracker.observe(model.visible_patroller_cells(view.observability, view.pose), view.sightings[:, t])
+        if not self.tracker.consistent and not any(n.startswith("filter") for n in self.notes):
+            self.notes.append(f"filter: no particle agreed with L's sightings at t={self.tracker.t}; kept them")
+        forecast = self.tracker.forecast(self.routes.horizon(view.pose, s.window))
+        d = decide(
+            model,
+            forecast,
+            pose=view.pose,
+            t=t,
+            routes=self.routes,
+            window=s.window,
+            threshold=s.threshold,
+            deadline=s.deadline,
+        )
+        self.decision = d
+        if on_start and d.chosen is not None and self.go_value is None:
+            occ = occupancy(forecast, model.patroller.n_poses)
+            self.projection = cell_occupancy(model.patroller, occ)
+            self.plan_t0 = t
+            self.watch = watch_from_poses(model, occ)
+            self.go_value = 2.0 * d.chosen.p_success - 1.0
+        self.plan_seconds += time.perf_counter() - t0
+        return d.action
+
+    def _decide(self, view: SubjectView) -> None:
+        model, s = self.model, self.settings
+        t = view.t
+        learned, obs = self._refit(view)
+        t1 = time.perf_counter()
+        horizon = s.window + s.plan_horizon
+        _, rollouts, begin = self._project(view, learned, obs, horizon)
         occ = occupancy(rollouts, model.patroller.n_poses)[t - begin :]  # (horizon+1, N, P) from now
         watch = watch_from_poses(model, occ)
         candidate: Plan | _Schedule

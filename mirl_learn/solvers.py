@@ -18,6 +18,7 @@ from mirl_env.mdp import value_iteration as _sparse_value_iteration
 from mirl_learn.mdp import TabularMDP
 
 __all__ = [
+    "NEWTON_MAX_STATES",
     "SoftVI",
     "greedy_policy",
     "policy_evaluation",
@@ -153,6 +154,7 @@ def soft_value_iteration(
     max_iter: int = 100_000,
     dtype: npt.DTypeLike = np.float64,
     v0: npt.ArrayLike | None = None,
+    method: str = "auto",
 ) -> SoftVI:
     """Soft (maximum causal entropy) value iteration.
 
@@ -162,7 +164,14 @@ def soft_value_iteration(
     ``V_t = logsumexp_a Q_t``, ``pi[t, s, a] = exp(Q_t - V_t)``.
 
     With no horizon (and ``mdp.gamma < 1``), the discounted fixed point
-    ``V = logsumexp_a (R + gamma T V)`` iterated to ``tol``; a stationary ``pi[s, a]``.
+    ``V = logsumexp_a (R + gamma T V)``, to a Bellman residual below ``tol``; a stationary
+    ``pi[s, a]``. ``method`` says how: ``"iterate"`` applies the backup until it moves ``V``
+    by less than ``tol`` (about ``log(1/tol) / (1 - gamma)`` backups: 2,000 at gamma =
+    0.99); ``"newton"`` is soft policy iteration (Newton's method on the soft Bellman
+    equation): evaluate the current softmax policy exactly, ``(I - gamma P_pi) V =
+    sum_a pi (R - log pi)``, by a sparse LU solve, back up, repeat; it converges
+    quadratically, in a handful of solves. ``"auto"`` takes Newton up to
+    :data:`NEWTON_MAX_STATES` states (where a sparse LU is cheap), else iterates.
 
     The arrays are computed action-major and returned as ``[t, s, a]`` views (index them
     as usual; ``np.ascontiguousarray`` gives a compact copy). ``dtype`` sets the storage
@@ -177,6 +186,10 @@ def soft_value_iteration(
     if H is None:
         gamma = _discount(mdp)
         V = np.zeros(S) if v0 is None else np.array(v0, dtype=np.float64)
+        if method not in ("auto", "iterate", "newton"):
+            raise ValueError(f"method must be 'auto', 'iterate' or 'newton', got {method!r}")
+        if method == "newton" or (method == "auto" and S <= NEWTON_MAX_STATES):
+            return _soft_newton(mdp, R, gamma, V, tol=tol)
         for _ in range(max_iter):
             Q = R + gamma * (Tam @ V).reshape(A, S)
             V_new, pi = _softmax_backup(Q)
@@ -207,6 +220,28 @@ def soft_value_iteration(
         V[t] = m + np.log(z)
         np.divide(Q, z, out=pi[t], casting="same_kind")
     return SoftVI(V, None if Qs is None else Qs.transpose(0, 2, 1), pi.transpose(0, 2, 1))
+
+
+#: Up to this many states ``soft_value_iteration(method="auto")`` solves the discounted
+#: case by Newton's method (sparse LU solves), above it by plain backups.
+NEWTON_MAX_STATES = 20_000
+
+
+def _soft_newton(mdp: TabularMDP, R: FloatArray, gamma: float, V: FloatArray, *, tol: float) -> SoftVI:
+    """Soft policy iteration from ``V`` (S,) for ``R[a, s]``: see :func:`soft_value_iteration`."""
+    S, A = mdp.n_states, mdp.n_actions
+    Tam = mdp.T_action_major
+    eye = sp.identity(S, format="csc")
+    for _ in range(200):
+        Q = R + gamma * (Tam @ V).reshape(A, S)
+        V_new, pi = _softmax_backup(Q)
+        if np.abs(V_new - V).max() < tol:
+            return SoftVI(V_new, Q.T, pi.T)
+        # sum_a pi (R - log pi) = V_new - sum_a pi (Q - R): no log of an underflowed pi
+        r_pi = V_new - (pi * (Q - R)).sum(axis=0)
+        P = _policy_matrix(mdp, np.ascontiguousarray(pi.T))
+        V = np.asarray(spla.spsolve((eye - gamma * P).tocsc(), r_pi))
+    raise RuntimeError("soft policy iteration did not converge in 200 rounds")
 
 
 def state_visitation(

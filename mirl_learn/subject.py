@@ -50,7 +50,8 @@ from mirl_learn.learned import Learned
 
 __all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
 
-PLANNERS = ("routes", "mdp")
+#: The planners of the planning methods: the reacting subject first (the default).
+PLANNERS = ("react", "routes", "mdp")
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,7 +65,8 @@ class SubjectView:
         sightings: ``seen[n, t']``, (N, t+1) int64, read-only: patroller ``n``'s pose at time
             ``t'`` if L saw it then, else -1.
         observability: the degree of observability (None: line of sight).
-        visible: ``visible[row, col]``, (H, W) bool: where L sees a patroller.
+        visible: ``visible[row, col]``, (H, W) bool: where L sees a patroller now (the view
+            from S, or from its own cell once it has left S in a world with a moving view).
         observation: L's observation vector of the gym env
             (:func:`mirl_env.envs.subject_observation`), (7 + 9 N,) float32.
         action_mask: (A,) int8: 1 for each action of L that is not a FORWARD into a wall.
@@ -87,14 +89,22 @@ class SubjectSettings:
     Attributes:
         observe_steps: steps L watches before its first decision (``rl`` decides for itself
             when to leave S; it was trained to).
-        window: how far ahead of a decision a start time may lie (``random`` leaves within it).
-        plan_horizon: steps a plan allows after its start time.
-        replan_every: steps between two plans while L waits.
-        relearn_every: steps between two fits while L waits.
-        n_rollouts: projections per plan.
-        planner: ``"routes"``, the shortest route to each goal at every start time, scored
-            rollout by rollout (:func:`~mirl_learn.planner.plan_routes`), or ``"mdp"``, the
-            paper's time-indexed MDP (:func:`~mirl_learn.planner.plan`).
+        window: how far ahead of a decision a start time may lie (``random`` leaves within
+            it); for ``react``, the longest wait it scores.
+        plan_horizon: steps a plan allows after its start time (``routes``, ``mdp``).
+        replan_every: steps between two plans while L waits (``routes``, ``mdp``; ``react``
+            re-plans at every step).
+        relearn_every: steps between two fits while L waits at S.
+        n_rollouts: projections per plan (``react``: particles of its filter).
+        planner: ``"react"``, the reacting subject (:mod:`mirl_learn.react`: filter what it
+            sees at every step, re-plan, go on, wait, turn back or stay at S);
+            ``"routes"``, the shortest route to each goal at every start time, scored
+            rollout by rollout, committed to once L goes (:func:`~mirl_learn.planner.plan_routes`);
+            or ``"mdp"``, the paper's time-indexed MDP (:func:`~mirl_learn.planner.plan`).
+        threshold: ``react``'s go rule: leave S when the forecast P(success) of going now
+            is at least this (lowered by the deadline term).
+        deadline: ``react``'s deadline term: in the last ``deadline`` steps in which a route
+            still fits, the threshold falls linearly to 0 (0: no deadline term).
     """
 
     observe_steps: int = 200
@@ -103,14 +113,19 @@ class SubjectSettings:
     replan_every: int = 5
     relearn_every: int = 100
     n_rollouts: int = 400
-    planner: str = "routes"
+    planner: str = "react"
+    threshold: float = 0.8
+    deadline: int = 40
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
-            raise UsageError(f"planner must be 'mdp' or 'routes', got {self.planner!r}")
+            raise UsageError(f"planner must be one of {list(PLANNERS)}, got {self.planner!r}")
+        th = self.threshold
+        if isinstance(th, bool) or not isinstance(th, int | float) or not 0.0 <= th <= 1.0:
+            raise UsageError(f"threshold must be a probability in [0, 1], got {th!r}")
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name == "planner":
+            if f.name in ("planner", "threshold"):
                 continue
             low = 1 if f.name == "n_rollouts" else 0
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
@@ -233,7 +248,7 @@ class SubjectDriver:
             pose=world.subject,
             sightings=seen,
             observability=world.observability,
-            visible=self.model.visible(world.observability),
+            visible=world.visible_now,
             observation=subject_observation(world),
             action_mask=self.model.subject.action_mask(world.subject),
         )

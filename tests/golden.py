@@ -1,11 +1,20 @@
 """The golden sweep: a fixed table of trials that pins the trial loop's behaviour.
 
-``tests/data/golden/results.csv`` was made by ``mirl sweep tests/data/golden/spec.yaml``
-on main at commit 335a594 with one deliberate change: the projection draws its patrollers'
-executed actions by the world's sampling rule (intended action first), the rule the scalar
-and batch steppers now share. Every later change that should not alter behaviour must
-reproduce it (``tests/test_golden.py`` checks a fast subset, ``scripts/check_golden.py``
-all of it).
+``tests/data/golden/results.csv`` was made by ``mirl sweep tests/data/golden/spec.yaml``;
+every change that should not alter behaviour must reproduce it (``tests/test_golden.py``
+checks a fast subset, ``scripts/check_golden.py`` all of it). Its history, each
+regeneration a deliberate change:
+
+* first made on main at commit 335a594, with the projection drawing its patrollers'
+  executed actions by the world's sampling rule (intended action first), the rule the
+  scalar and batch steppers share;
+* made again after 120619a, when the discounted soft value iteration became Newton's
+  method (exact, where the backups stopped within 1e-10): the fits' values moved by about
+  1e-8, and 26 of the 64 learner rows (12 mirl, 14 mirl-interaction) changed, by a pose or
+  two of agreement, two named equilibria and one outcome (62 -> 63 successes of 128);
+  known-policy and random rows were unchanged. That a 1e-8 change moves a quarter of the
+  fits is the sensitivity of the gradient-free search issue 12 is about. The spec pins
+  ``subject: {planner: routes}``: the table predates the reacting subject.
 """
 
 from __future__ import annotations

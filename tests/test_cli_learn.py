@@ -160,17 +160,60 @@ def test_bad_arguments_exit_2_with_a_message(argv: list[str], needle: str, capsy
     assert "Traceback" not in err
 
 
-def test_penetrate_runs_the_v1_world_by_default_and_reports_the_bound(
+def test_penetrate_runs_the_v2_world_by_default_and_reports_the_bound(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "run"
     argv = ["penetrate", "--method", "known-policy", "--observe-steps", "30", "--out", str(out), "--no-gif"]
     code, stdout, err = run(capsys, *argv)
     assert code == 0, err
-    assert "on hallway-v1" in stdout
+    assert "on hallway-v2" in stdout
     assert "bound: " in stdout
     code, stdout, err = run(capsys, *argv, "--json")
     d = one_json(stdout)
-    assert d["config"] == "hallway-v1"
+    assert d["config"] == "hallway-v2"
     assert isinstance(d["bound"], bool)
     assert ("clairvoyant arrives" in run(capsys, *argv)[1]) == d["bound"]
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--threshold", "1.5", "probability"),
+        ("--threshold", "high", "probability"),
+        ("--deadline", "-2", ">= 0"),
+        ("--planner", "astar", "invalid choice"),
+    ],
+)
+def test_penetrate_rejects_bad_planner_settings(
+    capsys: pytest.CaptureFixture[str], flag: str, value: str, message: str
+) -> None:
+    with pytest.raises(SystemExit) as exc:  # argparse's own exit, with its usage line
+        main(["penetrate", flag, value, "--no-gif"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_penetrate_takes_the_route_planner_and_the_go_threshold(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The planner flags reach the trial: with --planner routes L commits at its first
+    decision and never comes back; both runs report their go time and outcome."""
+    base = [
+        "penetrate",
+        "--method",
+        "known-policy",
+        "--observe-steps",
+        "30",
+        "--no-gif",
+        "--json",
+        "--observability",
+        "1.0",
+    ]
+    react = one_json(run(capsys, *base, "--out", str(tmp_path / "a"), "--threshold", "0.9", "--deadline", "0")[1])
+    routes = one_json(run(capsys, *base, "--out", str(tmp_path / "b"), "--planner", "routes")[1])
+    for d in (react, routes):
+        assert d["outcome"] in ("goal", "detected", "timeout")
+        assert d["go_time"] is None or d["go_time"] >= 30

@@ -34,11 +34,14 @@ PZ_IDS = {"hallway": "mirl/Patrol-Hallway-v0", "office": "mirl/Patrol-Office-v0"
 MIRL_GYM_IDS = sorted(i for i in gymnasium.registry if i.startswith("mirl/"))
 
 
+LATEST = f"-v{max(int(v[1:]) for v in mirl_env.VERSIONS)}"
+
+
 def _unexpected(caught: list[warnings.WarningMessage], env_id: str) -> list[str]:
-    """The warnings caught, less Gymnasium's notice that a v0 id has a newer version (which
-    it must give, and only for v0)."""
+    """The warnings caught, less Gymnasium's notice that an id has a newer version (which it
+    must give, and only for the ids older than the latest version)."""
     notice = [w for w in caught if "is out of date" in str(w.message)]
-    assert bool(notice) == env_id.endswith("-v0"), [str(w.message) for w in notice]
+    assert bool(notice) != env_id.endswith(LATEST), [str(w.message) for w in notice]
     return [str(w.message) for w in caught if w not in notice]
 
 
@@ -127,8 +130,9 @@ def run_to_end(env: PatrolParallelEnv, limit: int = 100) -> list[tuple[dict, dic
 
 
 def test_gymnasium_ids_registered() -> None:
-    assert "mirl/Penetrate-Hallway-v0" in MIRL_GYM_IDS
-    assert "mirl/Penetrate-Office-v0" in MIRL_GYM_IDS
+    for version in ("v0", "v1", "v2"):
+        assert f"mirl/Penetrate-Hallway-{version}" in MIRL_GYM_IDS
+        assert f"mirl/Penetrate-Office-{version}" in MIRL_GYM_IDS
 
 
 @pytest.mark.parametrize("map_name", MAPS)

@@ -316,7 +316,29 @@ def test_soft_vi_discounted_fixed_point(seed):
 
 def test_soft_vi_discounted_does_not_converge_raises():
     with pytest.raises(RuntimeError, match="did not converge"):
-        soft_value_iteration(chain_mdp(), max_iter=3)
+        soft_value_iteration(chain_mdp(), max_iter=3, method="iterate")
+
+
+@pytest.mark.parametrize("gamma", [0.5, 0.9, 0.99])
+def test_soft_vi_newton_reaches_the_fixed_point_of_the_backups(gamma):
+    """Soft policy iteration and plain backups find the same fixed point; Newton's has the
+    smaller Bellman residual (it is exact up to the LU solve)."""
+    rng = np.random.default_rng(3)
+    S, A = 40, 3
+    T = rng.random((S * A, S)) * (rng.random((S * A, S)) < 0.2)
+    T[np.arange(S * A), rng.integers(0, S, S * A)] += 1.0
+    T /= T.sum(axis=1, keepdims=True)
+    mdp = TabularMDP(sp.csr_matrix(T), rng.normal(size=(S, A)) * 3, np.full(S, 1.0 / S), A, gamma=gamma)
+    it = soft_value_iteration(mdp, method="iterate", tol=1e-12)
+    nw = soft_value_iteration(mdp, method="newton", tol=1e-12)
+    scale = 1.0 / (1.0 - gamma)
+    np.testing.assert_allclose(nw.V, it.V, atol=1e-10 * scale)
+    np.testing.assert_allclose(nw.pi, it.pi, atol=1e-9)
+    Q = mdp.reward_sa + gamma * (T.reshape(S, A, S) @ nw.V)
+    np.testing.assert_allclose(nw.V, logsumexp(Q, axis=1), atol=1e-10)
+    assert pytest.approx(nw.V, abs=0.0) == soft_value_iteration(mdp, method="auto", tol=1e-12).V
+    with pytest.raises(ValueError, match="method must be"):
+        soft_value_iteration(mdp, method="anderson")
 
 
 def test_soft_vi_bad_horizon():

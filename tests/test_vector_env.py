@@ -33,6 +33,8 @@ IDS = {
     "office": "mirl/Penetrate-Office-v0",
     "hallway-v1": "mirl/Penetrate-Hallway-v1",
     "office-v1": "mirl/Penetrate-Office-v1",
+    "hallway-v2": "mirl/Penetrate-Hallway-v2",
+    "office-v2": "mirl/Penetrate-Office-v2",
 }
 INFO_KEYS = {"t", "seen", "detected", "at_goal", "interacting", "patroller_poses"}
 
@@ -101,6 +103,9 @@ def replay(env: PenetrateVectorEnv, *, seed: int, steps: int, stream_seed: int |
         assert [tuple(p) for p in info["patroller_poses"][b].tolist()] == [w.pose_rc(p) for p in w.patrollers], where
 
     tally = {"detected": 0, "goal": 0, "truncated": 0, "autoresets": 0, "interacting": 0, "seen": 0}
+    tally |= {"off_start": 0, "seen_off_start": 0, "seen_outside_vantage": 0}
+    start_cell = model.start_cell
+    vantage = model.visible_patroller_cells(model.config.sensing.observability)
     obs, info = env.reset(seed=seed)
     u0 = stream.random((B, N))
     for b in range(B):
@@ -132,6 +137,12 @@ def replay(env: PenetrateVectorEnv, *, seed: int, steps: int, stream_seed: int |
             ended[b] = exp_term or exp_trunc
             tally["interacting"] += inter
             tally["seen"] += any(w.seen_now)
+            # L off S's cell: where the moving view (v2) differs from the vantage view
+            off = int(model.subject.pose_cell[w.subject]) != start_cell
+            tally["off_start"] += off
+            tally["seen_off_start"] += off and any(w.seen_now)
+            cells = model.patroller.pose_cell[w.patrollers]
+            tally["seen_outside_vantage"] += any(s and not vantage[c] for s, c in zip(w.seen_now, cells, strict=True))
     return tally
 
 
@@ -146,6 +157,8 @@ def replay(env: PenetrateVectorEnv, *, seed: int, steps: int, stream_seed: int |
         ("hallway", None, 430),
         ("hallway-v1", 60, 400),
         ("office-v1", 60, 400),
+        ("hallway-v2", 60, 400),
+        ("office-v2", 60, 400),
     ],
 )
 def test_each_sub_env_is_the_single_env_under_the_same_stream(map_name: str, max_steps: int | None, steps: int) -> None:
@@ -161,6 +174,13 @@ def test_each_sub_env_is_the_single_env_under_the_same_stream(map_name: str, max
     assert tally["autoresets"] >= 100, tally
     assert tally["interacting"] >= 100, tally
     assert tally["seen"] >= 500, tally
+    # L walked off S (towards the goal or at random) in many steps, and saw patrollers there
+    assert tally["off_start"] >= 2000, tally
+    assert tally["seen_off_start"] >= 100, tally
+    # the moving view was exercised on v2 (sightings outside the view from S), and only there
+    moving = env.model.config.sensing.moving_view
+    assert moving == map_name.endswith("-v2")
+    assert (tally["seen_outside_vantage"] >= 100) if moving else (tally["seen_outside_vantage"] == 0), tally
 
 
 def test_replay_with_fixed_patroller_starts() -> None:

@@ -9,3 +9,5 @@ factors:
   method: [known-policy, random, mirl, mirl-interaction]
   observability: [0.14, 0.29, 0.43, 0.71, 1.0]
   observe_steps: [50, 100, 200]
+subject:
+  planner: routes   # measured with the route planner (the default before the reacting subject)

@@ -11,3 +11,5 @@ factors:
   observability: [0.43]
   observe_steps: [50, 100, 200]
   max_steps: [400, 800]
+subject:
+  planner: routes   # measured with the route planner (the default before the reacting subject)

@@ -10,3 +10,5 @@ factors:
   method: [clairvoyant, known-policy, mirl-interaction, mirl, random]
   observability: [0.14]
   observe_steps: [50]
+subject:
+  planner: routes   # these tables were measured with the route planner

@@ -10,3 +10,5 @@ factors:
   method: [clairvoyant, known-policy, mirl-interaction, mirl, random]
   observability: [1.0]
   observe_steps: [100]
+subject:
+  planner: routes   # these tables were measured with the route planner

@@ -111,7 +111,7 @@ class Renderer:
             world.model.grid_map,
             patrollers=[world.pose_rc(p) for p in world.patrollers],
             subject=world.pose_rc(world.subject, subject=True),
-            visible=world.model.visible(world.observability),
+            visible=world.visible_now,
             detected=world.detected,
             **overlays,
         )
@@ -122,7 +122,7 @@ class Renderer:
                 world.model.grid_map,
                 patrollers=[world.pose_rc(p) for p in world.patrollers],
                 subject=world.pose_rc(world.subject, subject=True),
-                visible=world.model.visible(world.observability),
+                visible=world.visible_now,
                 detected=world.detected,
             )
             + f"\nt={world.t}"

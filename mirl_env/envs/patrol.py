@@ -43,7 +43,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ## Agents
 
     ``patroller_0``, ``patroller_1`` (names from the config) and the subject, named by the
-    config's ``subject.name``: ``subject_0`` on v1 (PettingZoo's convention), ``subject`` on v0.
+    config's ``subject.name``: ``subject_0`` on v1 and v2 (PettingZoo's convention), ``subject`` on v0.
 
     ## State
 
@@ -61,7 +61,8 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     * patrollers: ``Box(0, 1, (8 + 6 (N-1),), float32)`` = (14,): own row, column, heading
       one-hot, time / max_steps, interacting flag, then the other patroller's pose;
-    * subject: ``Box(0, 1, (25,), float32)``, exactly the observation of ``PenetrateEnv``.
+    * subject: ``Box(0, 1, (25,), float32)``, exactly the observation of ``PenetrateEnv``
+      (on v2 its sightings come from the view of L's current cell once it leaves S).
 
     ## Rewards
 
@@ -89,6 +90,10 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     ## Version History
 
+    * v2: L's view moves with it once it leaves S: line of sight from its cell; v1 unchanged
+      (``configs/*-v2.yaml`` extend the v1 configs with ``sensing.moving_view: true``: on
+      S's cell L sees the vantage view of v1, off it the patroller cells in line of sight
+      from its own cell, in every direction and at any range; at observability 1 every cell).
     * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
       probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
       the noise is the world's own; the authors' reward features (boyd2, boydright),

@@ -49,7 +49,9 @@ class PenetrateEnv(gym.Env):
     own row and column (scaled), heading one-hot, time / max_steps; then for each patroller:
     seen now, ever seen, its last seen row, column and heading one-hot, and how long ago
     (/ max_steps). A patroller is seen when it stands on a visible cell (line of sight
-    from S, or the ``observability`` option). See ``mirl_env.envs._common.subject_observation``.
+    from S, or the ``observability`` option; on v2, once L has left S's cell, the cells in
+    line of sight from L's own cell, see ``WorldModel.visible``). See
+    ``mirl_env.envs._common.subject_observation``.
 
     ## Starting State
 
@@ -76,16 +78,21 @@ class PenetrateEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("mirl/Penetrate-Hallway-v1", observability=0.3)``
+    ``gymnasium.make("mirl/Penetrate-Hallway-v2", observability=0.3)``
 
     * ``map``: a shipped config/map name (``"hallway"``, ``"office"``);
     * ``config``: a config name, YAML path or :class:`~mirl_env.config.EnvConfig` (overrides ``map``);
     * ``observability``: fraction of the patrolled cells L sees, or None for line of sight;
     * ``render_mode``: ``"ansi"``, ``"rgb_array"`` or ``"human"`` (needs ``mirl[human]``);
+      the frame tints the cells L sees now (``world.visible_now``: on v2, its current view);
     * ``max_steps`` and any other override of :meth:`EnvConfig.with_overrides`.
 
     ## Version History
 
+    * v2: L's view moves with it once it leaves S: line of sight from its cell; v1 unchanged
+      (``configs/*-v2.yaml`` extend the v1 configs with ``sensing.moving_view: true``: on
+      S's cell L sees the vantage view of v1, off it the patroller cells in line of sight
+      from its own cell, in every direction and at any range; at observability 1 every cell).
     * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
       probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
       the noise is the world's own; the authors' reward features (boyd2, boydright),

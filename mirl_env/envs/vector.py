@@ -178,6 +178,15 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         goal[list(model.goal_cells)] = True
         self._goal_pose: BoolArray = goal[model.subject.pose_cell]
         self._seen_pose: BoolArray = model.visible_patroller_cells(self.observability)[model.patroller.pose_cell]
+        # the moving view (sensing.moving_view): seen[cs * P + p], whether L on subject cell cs
+        # sees a patroller in pose p, the single env's view of that cell; None: always the view from S
+        self._seen_cell_pose: BoolArray | None = None
+        if cfg.sensing.moving_view:
+            views = [
+                model.visible_patroller_cells(self.observability, model.subject.pose_of(cs, 0))
+                for cs in range(model.subject.n_cells)
+            ]
+            self._seen_cell_pose = np.stack(views)[:, model.patroller.pose_cell].reshape(-1)
         # observation pieces, float32 casts of the single env's float64 values
         self._own_rows = np.array(_feature_rows(model, True), dtype=np.float32)  # (Ps, 6)
         # a patroller's first 8 values [seen now, ever seen, last row, col, heading one-hot] at row
@@ -247,7 +256,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         self._t[worlds] = 0
         self._detected[worlds] = False
         self._at_goal[worlds] = False
-        seen = self._seen_pose[poses]
+        seen = self._sightings(self._subject[worlds], poses)
         self._seen_now[worlds] = seen
         self._last_seen[worlds] = np.where(seen, poses, self._P)
         self._last_t[worlds] = np.where(seen, 0, self._never_t)
@@ -278,7 +287,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
             detected |= self._detects(poses[:, i], cell)
         at_goal = self._goal_pose[subject]
         self._detected, self._at_goal = detected, at_goal
-        seen = self._seen_pose[poses]
+        seen = self._sightings(subject, poses)
         self._seen_now = seen
         np.copyto(self._last_seen, poses, where=seen)
         np.copyto(self._last_t, t[:, None], where=seen)
@@ -300,6 +309,12 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         self._autoreset = terminated | truncated
         info = self._info(interacting, np.ones(self.num_envs, dtype=bool))
         return self._observation(), reward, terminated, truncated, info
+
+    def _sightings(self, subject: IntArray, poses: IntArray) -> BoolArray:
+        """``seen[k, i]``: whether L in pose ``subject[k]`` sees patroller ``i`` in ``poses[k, i]``."""
+        if self._seen_cell_pose is None:
+            return self._seen_pose[poses]
+        return self._seen_cell_pose.take(self._subject_cell[subject][:, None] * self._P + poses)
 
     def _check_actions(self, actions: npt.ArrayLike) -> IntArray:
         B = self.num_envs
@@ -373,7 +388,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         kwargs: dict[str, Any] = {
             "patrollers": patrollers,
             "subject": subject,
-            "visible": m.visible(self.observability),
+            "visible": m.visible(self.observability, int(self._subject[0])),
             "detected": bool(self._detected[0]),
         }
         if self.render_mode == "ansi":

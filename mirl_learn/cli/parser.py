@@ -18,6 +18,7 @@ from mirl_learn.cli.commands import (
     cmd_sweep_import,
     cmd_train_rl,
 )
+from mirl_learn.subject import PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
 
@@ -35,6 +36,16 @@ def _observability(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
     if not 0.0 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"observability must be in [0, 1], got {v}")
+    return v
+
+
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {v}")
     return v
 
 
@@ -116,8 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     def world_args(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--config",
-            default="hallway-v1",
-            help=f"a shipped config name or a YAML path (default: hallway-v1, the v1 world; hallway is v0). {CONFIG_RULE}",
+            default="hallway-v2",
+            help=f"a shipped config name or a YAML path (default: hallway-v2, the v2 world; hallway-v1 is v1, hallway v0). {CONFIG_RULE}",
         )
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
@@ -140,9 +151,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
     p.add_argument(
         "--planner",
-        choices=["routes", "mdp"],
-        default="routes",
-        help="routes: shortest routes scored rollout by rollout (default); mdp: the paper's time-indexed MDP",
+        choices=list(PLANNERS),
+        default="react",
+        help="react: re-plan at every step, go on, wait or turn back (default); routes: commit to the best "
+        "shortest route and start time; mdp: the paper's time-indexed MDP",
+    )
+    p.add_argument(
+        "--threshold",
+        type=_probability,
+        default=SubjectSettings.threshold,
+        help=f"react: leave S when the forecast P(success) reaches this (default {SubjectSettings.threshold})",
+    )
+    p.add_argument(
+        "--deadline",
+        type=_nonneg,
+        default=SubjectSettings.deadline,
+        help="react: the threshold falls to 0 over the last N steps in which a route still fits "
+        f"(default {SubjectSettings.deadline}; 0: never)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=cmd_penetrate)

@@ -130,9 +130,11 @@ def _config_identity(name: str) -> dict[str, str]:
 
 def sweep_identity(spec: SweepSpec) -> dict[str, Any]:
     """What a sweep's rows are made from: the spec (but ``runs_per_point``: more runs extend
-    the same sweep), each config's and map's content hash, and the code version."""
+    the same sweep; an empty ``subject`` is left out, as before it existed), each config's
+    and map's content hash, and the code version."""
+    left_out = {"runs_per_point"} | (set() if spec.subject else {"subject"})
     return {
-        "spec": spec.model_dump(mode="json", exclude={"runs_per_point"}),
+        "spec": spec.model_dump(mode="json", exclude=left_out),
         "configs": {name: _config_identity(name) for name in spec.factors.config},
         "code": code_version(),
     }

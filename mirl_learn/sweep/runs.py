@@ -32,12 +32,15 @@ class Trial:
     seed: int
     method_options: tuple[tuple[str, Any], ...] = ()
     max_steps: int | None = None
+    #: The subject's settings (:class:`~mirl_learn.subject.SubjectSettings` fields), the spec's ``subject``.
+    subject_options: tuple[tuple[str, Any], ...] = ()
 
 
 def trials(spec: SweepSpec) -> list[Trial]:
     """Every trial of the spec, in a fixed order. Seeds depend on the point and run, not
     the method nor the episode limit: all methods and limits face the same episodes."""
     f = spec.factors
+    subject = tuple(sorted(spec.subject.items()))
     out = []
     for config, method, obs, steps, limit, run in itertools.product(
         f.config, f.method, f.observability, f.observe_steps, f.max_steps, range(spec.runs_per_point)
@@ -47,7 +50,7 @@ def trials(spec: SweepSpec) -> list[Trial]:
         tid = hashlib.sha1(key.encode()).hexdigest()[:16]
         options = tuple(sorted(spec.method_options.get(method, {}).items()))
         seed = spec_seed(spec.root_seed, episode)
-        out.append(Trial(tid, config, method, obs, steps, run, seed, options, limit))
+        out.append(Trial(tid, config, method, obs, steps, run, seed, options, limit, subject))
     return out
 
 
@@ -95,6 +98,7 @@ def run_one(trial: Trial) -> dict[str, Any]:
             seed=trial.seed,
             max_steps=trial.max_steps,
             method_options=dict(trial.method_options),
+            agent_options=dict(trial.subject_options),
         )
         agents = r.agents
         pred = r.prediction or []

@@ -27,6 +27,7 @@ from mirl_learn.methods import available_methods, get_method
 from mirl_learn.results import (
     result_columns,
 )
+from mirl_learn.subject import SubjectSettings
 
 
 def spec_columns(spec: SweepSpec) -> list[str]:
@@ -137,6 +138,18 @@ class SweepSpec(BaseModel):
     factors: Factors
     #: Extra options per method (e.g. ``rl: {model: runs/rl/ppo}``), typed by :data:`OPTION_TYPES`.
     method_options: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    #: How every trial's subject proceeds: fields of :class:`~mirl_learn.subject.SubjectSettings`
+    #: but ``observe_steps`` (a factor), e.g. ``{planner: routes}`` or ``{threshold: 0.9}``.
+    subject: dict[str, _Scalar] = Field(default_factory=dict)
+
+    @field_validator("subject")
+    @classmethod
+    def _subject(cls, v: dict[str, Any]) -> dict[str, Any]:
+        try:
+            SubjectSettings.from_options(0, v)
+        except UsageError as exc:
+            raise ValueError(str(exc)) from None
+        return v
 
     @field_validator("factors")
     @classmethod

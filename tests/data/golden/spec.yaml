@@ -8,3 +8,5 @@ factors:
   method: [known-policy, random, mirl, mirl-interaction]
   observability: [0.29, 1.0]
   observe_steps: [60]
+subject:
+  planner: routes   # the golden table predates the reacting subject (the default planner since)

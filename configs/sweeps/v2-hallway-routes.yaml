@@ -1,0 +1,13 @@
+# The v2 hallway (issue 11): L's view moves with it once it leaves S. Every method beside
+# the bound on the same 200 episodes (seeds from root_seed and the point, not the method).
+# The route planner on the same episodes as v2-hallway: what reacting adds.
+name: v2-hallway-routes
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config: [hallway-v2]
+  method: [known-policy, mirl-interaction]
+  observability: [1.0]
+  observe_steps: [100]
+subject:
+  planner: routes

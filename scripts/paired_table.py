@@ -1,0 +1,121 @@
+"""Success of every method beside the bound, with intervals and paired tests, from one or more sweeps.
+
+    .venv/bin/python scripts/paired_table.py runs/v2-hallway runs/v2-hallway-routes:routes [--json]
+
+Each argument is a sweep's results directory (a store or a results.csv), optionally with
+``:LABEL``: its methods are then reported as ``method (LABEL)`` (e.g. the same methods
+with another planner). Episodes are paired across methods and sweeps by (config,
+observability, observe_steps, max_steps, seed): the same seed is the same episode.
+
+For each point it prints every method's success with its 95% Wilson interval and the
+bound (the share of its episodes that admit an undetected route), then exact McNemar
+tests (two-sided binomial test on the discordant pairs; scipy) for: each method against
+the bound on its episodes, known-policy against each other method, each method against
+random, and each labelled method against its unlabelled twin. ``b`` counts episodes only
+the first succeeds in, ``c`` only the second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from scipy import stats
+
+from mirl_learn.metrics import wilson
+from mirl_learn.results import read_results
+
+Point = tuple[str, str, str, str]  # config, observability, observe_steps, max_steps
+
+
+def load(arguments: list[str]) -> dict[Point, dict[str, dict[str, int]]]:
+    """``table[point][method][seed] = success`` over every directory."""
+    table: dict[Point, dict[str, dict[str, int]]] = defaultdict(lambda: defaultdict(dict))
+    bound: dict[Point, dict[str, int]] = defaultdict(dict)
+    for arg in arguments:
+        directory, _, label = arg.partition(":")
+        for r in read_results(Path(directory)):
+            if r.get("error") or r["outcome"] == "error":
+                continue
+            point = (r["config"], r["observability"], r["observe_steps"], r.get("max_steps", ""))
+            name = f"{r['method']} ({label})" if label else r["method"]
+            table[point][name][r["seed"]] = int(r["success"])
+            if r.get("bound", "") != "":
+                bound[point][r["seed"]] = int(r["bound"])
+    for point, seeds in bound.items():
+        table[point]["bound"] = seeds
+    return table
+
+
+def mcnemar(a: dict[str, int], b: dict[str, int]) -> dict[str, float | int]:
+    """Exact McNemar test of two methods' successes on their common episodes."""
+    common = sorted(set(a) & set(b))
+    only_a = sum(1 for s in common if a[s] and not b[s])
+    only_b = sum(1 for s in common if b[s] and not a[s])
+    n = only_a + only_b
+    p = 1.0 if n == 0 else float(stats.binomtest(only_a, n, 0.5).pvalue)
+    return {"n": len(common), "b": only_a, "c": only_b, "p": p}
+
+
+def pairs(methods: list[str]) -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    plain = [m for m in methods if m != "bound"]
+    for m in plain:
+        if m != "clairvoyant" and "bound" in methods:
+            out.append(("bound", m))
+    for m in plain:
+        if m != "known-policy" and "known-policy" in methods and m not in ("clairvoyant",):
+            out.append(("known-policy", m))
+    for m in plain:
+        if m not in ("random", "clairvoyant", "known-policy") and "random" in methods:
+            out.append((m, "random"))
+    for m in plain:
+        if " (" in m and m.split(" (")[0] in methods:
+            out.append((m.split(" (")[0], m))
+    return list(dict.fromkeys(out))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweeps", nargs="+", help="results directories, each optionally DIR:LABEL")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    try:
+        table = load(args.sweeps)
+    except (FileNotFoundError, NotADirectoryError, ValueError) as exc:
+        print(f"paired_table: {exc}", file=sys.stderr)
+        return 2
+    report = []
+    for point in sorted(table):
+        methods = list(table[point])
+        rates = {}
+        for m in methods:
+            wins, n = sum(table[point][m].values()), len(table[point][m])
+            lo, hi = wilson(wins, n)
+            rates[m] = {"n": n, "success": wins / n, "ci95": [lo, hi]}
+        tests = [{"first": a, "second": b, **mcnemar(table[point][a], table[point][b])} for a, b in pairs(methods)]
+        report.append({"point": point, "rates": rates, "tests": tests})
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    for entry in report:
+        config, obs, steps, limit = entry["point"]
+        print(f"## {config}, observability {obs or 'line of sight'}, {steps} steps observed, limit {limit or '-'}\n")
+        print("| method | episodes | success | 95% interval |\n| --- | --- | --- | --- |")
+        for m, r in entry["rates"].items():
+            lo, hi = r["ci95"]
+            print(f"| {m} | {r['n']} | {r['success']:.3f} | [{lo:.3f}, {hi:.3f}] |")
+        print(
+            "\n| first | second | paired episodes | only first | only second | McNemar p |\n| --- | --- | --- | --- | --- | --- |"
+        )
+        for t in entry["tests"]:
+            print(f"| {t['first']} | {t['second']} | {t['n']} | {t['b']} | {t['c']} | {t['p']:.2g} |")
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
