@@ -11,7 +11,8 @@ For each point it prints every method's success with its 95% Wilson interval and
 bound (the share of its episodes that admit an undetected route), then exact McNemar
 tests (two-sided binomial test on the discordant pairs; scipy) for: each method against
 the bound on its episodes, known-policy against each other method, each method against
-random, and each labelled method against its unlabelled twin. ``b`` counts episodes only
+random, the learners against each other, and each labelled method against its unlabelled
+twin. ``b`` counts episodes only
 the first succeeds in, ``c`` only the second.
 """
 
@@ -61,20 +62,21 @@ def mcnemar(a: dict[str, int], b: dict[str, int]) -> dict[str, float | int]:
 
 
 def pairs(methods: list[str]) -> list[tuple[str, str]]:
+    """The comparisons to test: every method against the bound, known-policy against the
+    other unlabelled methods, every method against random, the learners against each other,
+    and each labelled method against its unlabelled twin."""
     out: list[tuple[str, str]] = []
-    plain = [m for m in methods if m != "bound"]
-    for m in plain:
-        if m != "clairvoyant" and "bound" in methods:
-            out.append(("bound", m))
-    for m in plain:
-        if m != "known-policy" and "known-policy" in methods and m not in ("clairvoyant",):
-            out.append(("known-policy", m))
-    for m in plain:
-        if m not in ("random", "clairvoyant", "known-policy") and "random" in methods:
-            out.append((m, "random"))
-    for m in plain:
-        if " (" in m and m.split(" (")[0] in methods:
-            out.append((m.split(" (")[0], m))
+    runs = [m for m in methods if m not in ("bound", "clairvoyant")]
+    plain = [m for m in runs if " (" not in m]
+    if "bound" in methods:
+        out += [("bound", m) for m in runs]
+    if "known-policy" in plain:
+        out += [("known-policy", m) for m in plain if m not in ("known-policy", "random")]
+    if "random" in plain:
+        out += [(m, "random") for m in runs if m != "random"]
+    learners = [m for m in ("mirl-interaction", "mirl", "maxent") if m in plain]
+    out += [(a, b) for i, a in enumerate(learners) for b in learners[i + 1 :]]
+    out += [(m.split(" (")[0], m) for m in runs if " (" in m and m.split(" (")[0] in methods]
     return list(dict.fromkeys(out))
 
 
