@@ -1,9 +1,10 @@
 """The subject's methods, selected by name: each a :class:`~mirl_learn.subject.SubjectPolicy`.
 
-* ``known-policy``, ``mirl``, ``mirl-interaction``: the observe-learn-plan-go loop
-  (:class:`~mirl_learn.planning.PlanningPolicy`); they differ only in how they model the
-  patrollers: the truth (the upper bound, which learns nothing), mIRL* (Sec. 3.1) or
-  mIRL*+Interaction (Sec. 3.2-3.3).
+* ``known-policy``, ``maxent``, ``mirl``, ``mirl-interaction``: the observe-learn-plan-go
+  loop (:class:`~mirl_learn.planning.PlanningPolicy`); they differ only in how they model
+  the patrollers: the truth (the upper bound, which learns nothing), MaxEnt IRL on the
+  pairs L saw (the start of both mIRL* searches), mIRL* (Sec. 3.1) or mIRL*+Interaction
+  (Sec. 3.2-3.3).
 * ``random``: the lower bound; it ignores the observations and leaves at a random time along
   the shortest path.
 * ``clairvoyant``: the bound on any subject; it knows the episode's realised future (the
@@ -34,7 +35,7 @@ from mirl_env.world import WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
-from mirl_learn.mirl import mirl_interaction, mirl_star
+from mirl_learn.mirl import SEARCHES, maxent_fit, mirl_interaction, mirl_star
 from mirl_learn.observations import Observations
 from mirl_learn.paths import shortest_path_policy
 from mirl_learn.planning import PlanningPolicy
@@ -46,6 +47,7 @@ __all__ = [
     "KnownPolicy",
     "MIRLInteraction",
     "MIRLStar",
+    "MaxEnt",
     "RandomStart",
     "available_methods",
     "get_method",
@@ -143,16 +145,34 @@ class RandomStart(SubjectPolicy):
         return int(self.shortest[view.pose])
 
 
+def _check_search(options: dict[str, Any]) -> None:
+    if "search" in options and options["search"] not in SEARCHES:
+        raise UsageError(f"search must be one of {list(SEARCHES)}, got {options['search']!r}")
+
+
 @register_method("mirl")
 class MIRLStar(PlanningPolicy):
     """mIRL* (paper Sec. 3.1): per-patroller MaxEnt IRL restricted to observed states."""
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_evaluations"]
+        return ["max_evaluations", "search"]
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        _check_search(options)
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_star(model, obs, **self.options)
+
+
+@register_method("maxent")
+class MaxEnt(PlanningPolicy):
+    """MaxEnt IRL on the pairs L saw, each patroller alone, no interaction model: the fit
+    both mIRL* methods start their search from (:func:`~mirl_learn.mirl.maxent_fit`)."""
+
+    def learn(self, model: WorldModel, obs: Observations) -> Learned:
+        return maxent_fit(model, obs)
 
 
 @register_method("mirl-interaction")
@@ -161,7 +181,11 @@ class MIRLInteraction(PlanningPolicy):
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_evaluations", "rollouts_per_candidate", "seed"]
+        return ["max_evaluations", "rollouts_per_candidate", "seed", "search"]
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        _check_search(options)
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_interaction(model, obs, **self.options)

@@ -44,7 +44,7 @@ a fast and well-conditioned first guess.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -60,7 +60,7 @@ from mirl_learn.observations import Observations, identifiable_actions
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
-__all__ = ["candidate_equilibria", "mirl_interaction", "mirl_star"]
+__all__ = ["SEARCHES", "StarObjective", "candidate_equilibria", "maxent_fit", "mirl_interaction", "mirl_star", "search_weights"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -155,32 +155,114 @@ def _initial_weights(model: WorldModel, p: _Patroller, use_maxent: bool) -> Floa
     return _unit_or(maxent_irl(p.mdp, model.phi, p.pairs).weights, prior)
 
 
-def mirl_star(model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent") -> Learned:
-    """mIRL*: each patroller on its own, with exact visitation and no interaction model."""
+class StarObjective:
+    """mIRL*'s objective for one patroller, ``f(x) = sqrt(z_5^2 + |z_8|^2)`` at weights ``x``
+    (scaled to unit norm; 1e12 at the origin), with the pieces it is made of, for the fit and
+    for diagnosis (``scripts/diagnose_objective.py``)."""
+
+    def __init__(self, model: WorldModel, obs: Observations, n: int):
+        self.patroller = _Patroller(model, obs, n, without_interactions=False)
+
+    def __call__(self, x: FloatArray) -> float:
+        return self.terms(x)[0]
+
+    def terms(self, x: FloatArray) -> tuple[float, float, FloatArray, npt.NDArray[np.int64]]:
+        """``(f, z_5, z_8 (K,), greedy policy (P,))`` at ``x``."""
+        p = self.patroller
+        th = _unit(x)
+        if th is None:
+            return 1e12, 0.0, np.zeros(p.model.phi.shape[2]), np.zeros(p.mdp.n_states, dtype=np.int64)
+        pi, qv = p.solve(th)
+        diff = p.feature_residual(p.exact_expected(pi))
+        return float(np.sqrt(qv[0] ** 2 + diff @ diff)), float(qv[0]), diff, pi
+
+
+def maxent_fit(model: WorldModel, obs: Observations) -> Learned:
+    """MaxEnt alone: each patroller's maximum causal entropy fit (L-BFGS, exact gradient) on
+    the pairs L saw, the start both mIRL* methods search from (the ``maxent`` method, so
+    that what each later step adds is visible). A patroller never seen, or seen making
+    fewer than two moves, keeps the prior weights (``moved`` only)."""
+    t0 = time.perf_counter()
+    weights, policies, notes = [], [], []
+    for n in range(obs.n_patrollers):
+        p = _Patroller(model, obs, n, without_interactions=False)
+        if p.first is None:
+            notes.append(f"{model.agents[n]} was never seen: it keeps the prior weights")
+        w = _initial_weights(model, p, True)
+        weights.append(w)
+        policies.append(p.solve(w)[0])
+    return Learned(
+        policies=np.array(policies),
+        interactions=False,
+        weights=np.array(weights),
+        equilibria=[],
+        equilibrium_weights=np.zeros(0),
+        seconds=time.perf_counter() - t0,
+        method="maxent",
+        notes=notes,
+    )
+
+
+#: The searches over weights: ``"best"`` (the default) and ``"paper"`` (:func:`search_weights`).
+SEARCHES = ("best", "paper")
+
+
+def search_weights(
+    f: Callable[[FloatArray], float], x0: FloatArray, *, max_evaluations: int, search: str = "best"
+) -> tuple[FloatArray, float, int]:
+    """Minimise ``f`` from ``x0`` by Nelder-Mead; returns ``(x, f(x), evaluations)``.
+
+    ``"paper"``: one run from scipy's default simplex (5% steps), its best vertex whatever
+    it is. The objective is a step function of the weights almost everywhere (it reads
+    them through a greedy policy), so that run stalls on the plateau around ``x0`` and may
+    end on another point of equal value, i.e. another policy: it made the MaxEnt start
+    worse as often as better (``scripts/diagnose_objective.py``). ``"best"``: the authors'
+    restarts (three runs, the evaluations split between them, each from the best point so
+    far with a simplex of steps of 0.25 on unit-norm weights, wide enough to cross policy
+    changes), and a point replaces the best only if it is better by more than Nelder-Mead's
+    own tolerance (1e-3, relative): ties keep the earlier point, the start first, so the
+    search does not trade a fit for another policy that its objective barely tells apart.
+    """
+    if search not in SEARCHES:
+        raise ValueError(f"search must be one of {list(SEARCHES)}, got {search!r}")
+    options = {"xatol": 1e-3, "fatol": 1e-3}
+    if search == "paper":
+        res = minimize(f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, **options})
+        return np.asarray(res.x), float(res.fun), int(res.nfev)
+    best_x, best_f, used = np.asarray(x0, dtype=np.float64), float(f(x0)), 1
+    K = len(best_x)
+    restarts = 3
+    for r in range(restarts):
+        budget = (max_evaluations - used) // (restarts - r)
+        if budget < K + 2:
+            break
+        simplex = np.vstack([best_x, best_x + 0.25 * np.eye(K)])
+        res = minimize(f, best_x, method="Nelder-Mead", options={"maxfev": budget, "initial_simplex": simplex, **options})
+        used += int(res.nfev)
+        if float(res.fun) < best_f - 1e-3 * max(1.0, abs(best_f)):
+            best_x, best_f = np.asarray(res.x), float(res.fun)
+    return best_x, best_f, used
+
+
+def mirl_star(
+    model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent", search: str = "best"
+) -> Learned:
+    """mIRL*: each patroller on its own, with exact visitation and no interaction model
+    (``search``: :func:`search_weights`)."""
     t0 = time.perf_counter()
     weights, policies, total, evals, notes = [], [], 0.0, 0, []
     for n in range(obs.n_patrollers):
-        p = _Patroller(model, obs, n, without_interactions=False)
+        f = StarObjective(model, obs, n)
+        p = f.patroller
         x0 = _initial_weights(model, p, init == "maxent")
         if p.first is None:
             notes.append(f"{model.agents[n]} was never seen: it keeps the prior weights")
             w = x0
         else:
-
-            def f(x: FloatArray, p: _Patroller = p) -> float:
-                th = _unit(x)
-                if th is None:
-                    return 1e12
-                pi, qv = p.solve(th)
-                diff = p.feature_residual(p.exact_expected(pi))
-                return float(np.sqrt(qv[0] ** 2 + diff @ diff))
-
-            res = minimize(
-                f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3}
-            )
-            w = _unit_or(np.asarray(res.x), x0)
-            total += float(res.fun)
-            evals += int(res.nfev)
+            x, fx, used = search_weights(f, x0, max_evaluations=max_evaluations, search=search)
+            w = _unit_or(x, x0)
+            total += fx
+            evals += used
         weights.append(w)
         policies.append(p.solve(w)[0])
     return Learned(
@@ -206,6 +288,7 @@ def mirl_interaction(
     seed: int = 0,
     init: str = "maxent",
     candidates: Sequence[tuple[str, str]] | None = None,
+    search: str = "best",
 ) -> Learned:
     """mIRL*+Interaction: all patrollers jointly, projections overlaid with candidate equilibria.
 
@@ -295,13 +378,7 @@ def mirl_interaction(
         return total, omega, pis
 
     x0 = np.concatenate([_initial_weights(model, p, init == "maxent") for p in pats])
-    res = minimize(
-        lambda x: evaluate(x)[0],
-        x0,
-        method="Nelder-Mead",
-        options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-3},
-    )
-    x = np.asarray(res.x)
+    x, _, used = search_weights(lambda x: evaluate(x)[0], x0, max_evaluations=max_evaluations, search=search)
     value, omega, pis = evaluate(x)
     weights = np.array([_unit(x[n * K : (n + 1) * K]) for n in range(N)])
     notes = [
@@ -314,7 +391,7 @@ def mirl_interaction(
         equilibria=cands,
         equilibrium_weights=omega,
         objective=value,
-        evaluations=int(res.nfev) + 1,
+        evaluations=used + 1,
         seconds=time.perf_counter() - t_start,
         method="mirl-interaction",
         notes=notes,

@@ -10,3 +10,6 @@ factors:
   observe_steps: [60]
 subject:
   planner: routes   # the golden table predates the reacting subject (the default planner since)
+method_options:     # the table predates the kept-best search (issue 12): the paper's one run
+  mirl: {search: paper}
+  mirl-interaction: {search: paper}

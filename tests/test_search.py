@@ -1,0 +1,117 @@
+"""mIRL*'s search over weights and the MaxEnt method it starts from (issue 12, item 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mirl_env
+from mirl_env.world import PatrolWorld, WorldModel
+from mirl_learn.errors import UsageError
+from mirl_learn.methods import get_method
+from mirl_learn.metrics import policy_agreement
+from mirl_learn.mirl import StarObjective, maxent_fit, mirl_star, search_weights
+from mirl_learn.observations import Observations, from_sightings
+
+
+def _watch(config: str, f: float, steps: int, seed: int) -> tuple[WorldModel, Observations]:
+    model = mirl_env.world_model(mirl_env.load_config(config))
+    world = PatrolWorld(model, observability=f)
+    world.reset(np.random.default_rng(seed))
+    seen = np.full((world.n, steps + 1), -1, dtype=np.int64)
+    for t in range(steps + 1):
+        if t:
+            world.step(None, 1)
+        seen[:, t] = [p if s else -1 for p, s in zip(world.patrollers, world.seen_now, strict=True)]
+    return model, from_sightings(model, seen, model.visible(f))
+
+
+def test_the_kept_best_search_keeps_its_start_on_a_plateau() -> None:
+    """On a step function whose other steps are better by less than the tolerance, the
+    kept-best search returns its start unchanged; a clearly lower step is taken."""
+    x0 = np.array([0.3, 0.0, 0.0])
+    calls: list[np.ndarray] = []
+
+    def flat(x: np.ndarray) -> float:
+        calls.append(x.copy())
+        return 1.0 if x[0] < 0.4 else 1.0 - 1e-4
+
+    x, fx, used = search_weights(flat, x0, max_evaluations=60, search="best")
+    np.testing.assert_array_equal(x, x0)
+    assert fx == 1.0
+    assert used == len(calls) <= 60
+
+    def step(x: np.ndarray) -> float:
+        return 1.0 if x[0] < 0.4 else 0.5
+
+    x, fx, _ = search_weights(step, x0, max_evaluations=60, search="best")
+    assert x[0] >= 0.4
+    assert fx == 0.5
+
+
+def test_the_kept_best_search_is_never_worse_than_its_start_by_its_objective() -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        c = rng.normal(size=4)
+
+        def bumpy(x: np.ndarray, c: np.ndarray = c) -> float:
+            return float(np.floor(4 * np.abs(x - c)).sum() + 0.1 * np.sin(7 * x).sum())
+
+        x0 = rng.normal(size=4)
+        _, fx, _ = search_weights(bumpy, x0, max_evaluations=80, search="best")
+        assert fx <= bumpy(x0)
+
+
+def test_search_names_are_checked() -> None:
+    with pytest.raises(ValueError, match="search must be"):
+        search_weights(lambda x: 0.0, np.zeros(2), max_evaluations=10, search="anneal")
+    with pytest.raises(UsageError, match="search must be"):
+        get_method("mirl", search="anneal")
+    with pytest.raises(UsageError, match="search must be"):
+        get_method("mirl-interaction", search="anneal")
+    assert get_method("mirl", search="paper").options == {"search": "paper"}
+
+
+def test_maxent_is_the_start_of_mirl_star() -> None:
+    """The maxent method's weights are where mIRL* starts: with no evaluations to spend,
+    mIRL* returns them."""
+    model, obs = _watch("hallway-v2", 1.0, 100, seed=0)
+    start = maxent_fit(model, obs)
+    assert start.method == "maxent"
+    assert start.interactions is False
+    assert np.allclose(np.linalg.norm(start.weights, axis=1), 1.0)
+    frozen = mirl_star(model, obs, max_evaluations=1)
+    np.testing.assert_allclose(frozen.weights, start.weights)
+    np.testing.assert_array_equal(frozen.policies, start.policies)
+    for n in range(len(model.agents)):
+        assert policy_agreement(start.policies[n], model.true_policy[n]) > 0.8
+
+
+def test_kept_best_does_not_lose_to_its_start_as_the_paper_search_does() -> None:
+    """On the v2 hallway at observability 0.43 after 100 steps (seeds 10-13, 8 fits), the
+    paper's single Nelder-Mead run ends below its MaxEnt start's agreement with the true
+    policy more often than the kept-best search, which never ends above it by its objective."""
+    worse = {"paper": 0, "best": 0}
+    for seed in range(10, 14):
+        model, obs = _watch("hallway-v2", 0.43, 100, seed)
+        start = maxent_fit(model, obs)
+        for n in range(len(model.agents)):
+            f = StarObjective(model, obs, n)
+            a0 = policy_agreement(start.policies[n], model.true_policy[n])
+            for search in worse:
+                x, fx, _ = search_weights(f, start.weights[n], max_evaluations=150, search=search)
+                pi = f.terms(x)[3]
+                worse[search] += policy_agreement(pi, model.true_policy[n]) < a0
+                if search == "best":
+                    assert fx <= f(start.weights[n])
+    assert worse["best"] < worse["paper"]
+
+
+def test_the_maxent_method_runs_a_trial() -> None:
+    from mirl_learn.trial import run_trial
+
+    r = run_trial("hallway-v2", "maxent", observability=1.0, observe_steps=60, seed=1)
+    assert r.method == "maxent"
+    assert r.lba is not None
+    assert r.agreement is not None
+    assert r.outcome in ("goal", "detected", "timeout")
