@@ -60,7 +60,15 @@ from mirl_learn.observations import Observations, identifiable_actions
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
-__all__ = ["SEARCHES", "StarObjective", "candidate_equilibria", "maxent_fit", "mirl_interaction", "mirl_star", "search_weights"]
+__all__ = [
+    "SEARCHES",
+    "StarObjective",
+    "candidate_equilibria",
+    "maxent_fit",
+    "mirl_interaction",
+    "mirl_star",
+    "search_weights",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -237,7 +245,9 @@ def search_weights(
         if budget < K + 2:
             break
         simplex = np.vstack([best_x, best_x + 0.25 * np.eye(K)])
-        res = minimize(f, best_x, method="Nelder-Mead", options={"maxfev": budget, "initial_simplex": simplex, **options})
+        res = minimize(
+            f, best_x, method="Nelder-Mead", options={"maxfev": budget, "initial_simplex": simplex, **options}
+        )
         used += int(res.nfev)
         if float(res.fun) < best_f - 1e-3 * max(1.0, abs(best_f)):
             best_x, best_f = np.asarray(res.x), float(res.fun)
