@@ -11,8 +11,10 @@ gradient of the maximum-entropy Lagrangian (Sec. 2.1-2.2) with Nelder-Mead:
 ``Q_theta, V_theta`` are the optimal values of the reward ``phi @ theta`` (policy
 iteration); the policy is its greedy policy. Weights are compared on the unit sphere (a reward's
 scale does not change its policy). The expected features count, as the observed ones do,
-the moves L could see: a step from an observed state to an observed state, with the
-executed action (the noise model turns the policy's intended action into it).
+the moves L could see and tell apart, as the observed ones do: a step from an observed
+state to an observed state, with an executed action no other action would explain (a STOP
+and a FORWARD into a wall look alike and count on neither side); the noise model turns the
+policy's intended action into it.
 
 Two departures from the printed objective, both about noise (docs/design-notes.md):
 
@@ -96,8 +98,11 @@ class _Patroller:
         obs_mask = obs.observed_states
         nxt = model.patroller.next_pose
         M = model.model_noise
-        seen_move = obs_mask[:, None] & obs_mask[nxt]  # (P, A): executed action e keeps L's view
-        self.phi_seen = phi * seen_move[:, :, None]  # (P, A_exec, K)
+        self.identifiable = identifiable_actions(nxt)  # (P, A): the moves the observed pairs keep
+        # (P, A): executed e is a move L sees and tells apart (observed pose to observed pose,
+        # no other action landing there): the moves the observed counts keep
+        self.seen_move = obs_mask[:, None] & obs_mask[nxt] & self.identifiable
+        self.phi_seen = phi * self.seen_move[:, :, None]  # (P, A_exec, K)
         self.f_obs = np.einsum("ae,sek->sak", M, self.phi_seen)  # expected seen features of intended a
         self.phi_hat = (
             phi[self.pairs[:, 0], self.pairs[:, 1]].sum(axis=0) if len(self.pairs) else np.zeros(phi.shape[2])
@@ -105,7 +110,6 @@ class _Patroller:
         self.feature_scale = np.sqrt(self.phi_hat + 1.0)
         self.mu_hat = obs.visit_counts(n) * obs_mask
         self.obs_mask = obs_mask
-        self.identifiable = identifiable_actions(nxt)  # (P, A): the moves the observed pairs keep
         self.noise = M
         self.pi: npt.NDArray[np.int64] | None = None
 
@@ -337,9 +341,9 @@ def mirl_interaction(
         visits = np.zeros((E, N, P))
         poses, exe = roll.poses, roll.executed
         for n in range(N):
-            cur, nxt_pose, a = poses[:, :-1, n], poses[:, 1:, n], exe[:, :, n]
+            cur, a = poses[:, :-1, n], exe[:, :, n]
             ok = (cur >= 0) & ~roll.interacting[:, :, n]
-            ok &= pats[n].obs_mask[np.maximum(cur, 0)] & pats[n].obs_mask[np.maximum(nxt_pose, 0)]
+            ok &= pats[n].seen_move[np.maximum(cur, 0), np.maximum(a, 0)]  # the moves L counts
             contrib = np.where(ok[..., None], phi[np.maximum(cur, 0), np.maximum(a, 0)], 0.0)  # (B, T, K)
             feats[:, n] = contrib.sum(axis=1).reshape(E, rollouts_per_candidate, K).mean(axis=1)
             here = poses[:, :-1, n]

@@ -115,3 +115,32 @@ def test_the_maxent_method_runs_a_trial() -> None:
     assert r.lba is not None
     assert r.agreement is not None
     assert r.outcome in ("goal", "detected", "timeout")
+
+
+def test_expected_features_count_only_the_moves_l_tells_apart() -> None:
+    """Issue 12, item 3: the expected seen features leave out what the observed ones drop
+    (moves out of L's view, and an executed action another action would explain)."""
+    from mirl_learn.mirl import _Patroller
+    from mirl_learn.observations import identifiable_actions
+
+    model, obs = _watch("office", 0.43, 200, seed=0)
+    p = _Patroller(model, obs, 0, without_interactions=False)
+    told = identifiable_actions(model.patroller.next_pose)
+    assert (~told).any()
+    assert not p.phi_seen[~told].any()
+    assert not p.phi_seen[~obs.observed_states].any()
+
+
+@pytest.mark.parametrize("config", ["office", "office-v2", "hallway-v2"])
+def test_observed_and_expected_features_agree_under_the_true_policy(config: str) -> None:
+    """With everything visible for 1,500 steps, the features L counts in what it saw match
+    the exact expectation of the same count under the true policy, feature by feature,
+    within a Poisson band (the two sides count the same moves)."""
+    from mirl_learn.mirl import _Patroller
+
+    model, obs = _watch(config, 1.0, 1500, seed=1)
+    for n in range(len(model.agents)):
+        p = _Patroller(model, obs, n, without_interactions=False)
+        expected = p.exact_expected(model.true_policy[n])
+        band = 4.0 * np.sqrt(expected + 1.0) + 2.0
+        assert (np.abs(p.phi_hat - expected) <= band).all(), (model.feature_names, p.phi_hat, expected)
