@@ -14,7 +14,11 @@ regeneration a deliberate change:
   two of agreement, two named equilibria and one outcome (62 -> 63 successes of 128);
   known-policy and random rows were unchanged. That a 1e-8 change moves a quarter of the
   fits is the sensitivity of the gradient-free search issue 12 is about. The spec pins
-  ``subject: {planner: routes}``: the table predates the reacting subject.
+  ``subject: {planner: routes}``: the table predates the reacting subject;
+* made again when the expected seen features came to count only the moves L tells apart
+  (issue 12, item 3): 8 office learner rows (4 mirl, 4 mirl-interaction) changed by a pose
+  or so of agreement, no outcome. The spec pins ``search: paper`` for both learners: the
+  table predates the kept-best search.
 """
 
 from __future__ import annotations
