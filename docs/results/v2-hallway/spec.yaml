@@ -1,0 +1,20 @@
+name: v2-hallway
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config:
+  - hallway-v2
+  method:
+  - clairvoyant
+  - known-policy
+  - mirl-interaction
+  - mirl
+  - random
+  observability:
+  - 1.0
+  observe_steps:
+  - 100
+  max_steps:
+  - null
+method_options: {}
+subject: {}
