@@ -35,7 +35,7 @@ from mirl_env.world import WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
-from mirl_learn.mirl import SEARCHES, maxent_fit, mirl_interaction, mirl_star
+from mirl_learn.mirl import EQUILIBRIUM_WEIGHTS, SEARCHES, maxent_fit, mirl_interaction, mirl_star
 from mirl_learn.observations import Observations
 from mirl_learn.paths import shortest_path_policy
 from mirl_learn.planning import PlanningPolicy
@@ -181,11 +181,13 @@ class MIRLInteraction(PlanningPolicy):
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_evaluations", "rollouts_per_candidate", "seed", "search"]
+        return ["max_evaluations", "rollouts_per_candidate", "seed", "search", "weights"]
 
     def __init__(self, **options: Any):
         super().__init__(**options)
         _check_search(options)
+        if "weights" in options and options["weights"] not in EQUILIBRIUM_WEIGHTS:
+            raise UsageError(f"weights must be one of {list(EQUILIBRIUM_WEIGHTS)}, got {options['weights']!r}")
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_interaction(model, obs, **self.options)

@@ -54,6 +54,7 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from mirl_env.world import WorldModel
+from mirl_learn.evidence import equilibrium_evidence, evidence_weights
 from mirl_learn.games import corridor_game, pure_nash_equilibria
 from mirl_learn.learned import Learned
 from mirl_learn.maxent import maxent_irl
@@ -194,26 +195,11 @@ def maxent_fit(model: WorldModel, obs: Observations) -> Learned:
     the pairs L saw, the start both mIRL* methods search from (the ``maxent`` method, so
     that what each later step adds is visible). A patroller never seen, or seen making
     fewer than two moves, keeps the prior weights (``moved`` only)."""
-    t0 = time.perf_counter()
-    weights, policies, notes = [], [], []
-    for n in range(obs.n_patrollers):
-        p = _Patroller(model, obs, n, without_interactions=False)
-        if p.first is None:
-            notes.append(f"{model.agents[n]} was never seen: it keeps the prior weights")
-        w = _initial_weights(model, p, True)
-        weights.append(w)
-        policies.append(p.solve(w)[0])
-    return Learned(
-        policies=np.array(policies),
-        interactions=False,
-        weights=np.array(weights),
-        equilibria=[],
-        equilibrium_weights=np.zeros(0),
-        seconds=time.perf_counter() - t0,
-        method="maxent",
-        notes=notes,
-    )
+    return mirl_star(model, obs, search=None)
 
+
+#: How mIRL*+Interaction weighs its final candidate equilibria (:func:`mirl_interaction`).
+EQUILIBRIUM_WEIGHTS = ("distance", "evidence")
 
 #: The searches over weights: ``"best"`` (the default) and ``"paper"`` (:func:`search_weights`).
 SEARCHES = ("best", "paper")
@@ -259,10 +245,15 @@ def search_weights(
 
 
 def mirl_star(
-    model: WorldModel, obs: Observations, *, max_evaluations: int = 150, init: str = "maxent", search: str = "best"
+    model: WorldModel,
+    obs: Observations,
+    *,
+    max_evaluations: int = 150,
+    init: str = "maxent",
+    search: str | None = "best",
 ) -> Learned:
     """mIRL*: each patroller on its own, with exact visitation and no interaction model
-    (``search``: :func:`search_weights`)."""
+    (``search``: :func:`search_weights`; None keeps the start: :func:`maxent_fit`)."""
     t0 = time.perf_counter()
     weights, policies, total, evals, notes = [], [], 0.0, 0, []
     for n in range(obs.n_patrollers):
@@ -271,6 +262,8 @@ def mirl_star(
         x0 = _initial_weights(model, p, init == "maxent")
         if p.first is None:
             notes.append(f"{model.agents[n]} was never seen: it keeps the prior weights")
+            w = x0
+        elif search is None:
             w = x0
         else:
             x, fx, used = search_weights(f, x0, max_evaluations=max_evaluations, search=search)
@@ -285,10 +278,10 @@ def mirl_star(
         weights=np.array(weights),
         equilibria=[],
         equilibrium_weights=np.zeros(0),
-        objective=total,
+        objective=None if search is None else total,
         evaluations=evals,
         seconds=time.perf_counter() - t0,
-        method="mirl",
+        method="mirl" if search is not None else "maxent",
         notes=notes,
     )
 
@@ -303,12 +296,20 @@ def mirl_interaction(
     init: str = "maxent",
     candidates: Sequence[tuple[str, str]] | None = None,
     search: str = "best",
+    weights: str = "distance",
 ) -> Learned:
     """mIRL*+Interaction: all patrollers jointly, projections overlaid with candidate equilibria.
 
     ``seed`` fixes the projections' random numbers, so that the objective Nelder-Mead sees
-    is deterministic (common random numbers across evaluations).
+    is deterministic (common random numbers across evaluations). ``weights`` says how the
+    final candidates are weighted: ``"distance"``, the paper's Eq. 11 weights of the search
+    itself, or ``"evidence"``, the posterior from each candidate's particle-filter
+    likelihood of the sightings for the final policies
+    (:func:`mirl_learn.evidence.equilibrium_evidence`; it needs policies close to the truth,
+    see docs/design-notes.md).
     """
+    if weights not in EQUILIBRIUM_WEIGHTS:
+        raise ValueError(f"weights must be one of {list(EQUILIBRIUM_WEIGHTS)}, got {weights!r}")
     t_start = time.perf_counter()
     N = obs.n_patrollers
     K = model.phi.shape[2]
@@ -394,14 +395,16 @@ def mirl_interaction(
     x0 = np.concatenate([_initial_weights(model, p, init == "maxent") for p in pats])
     x, _, used = search_weights(lambda x: evaluate(x)[0], x0, max_evaluations=max_evaluations, search=search)
     value, omega, pis = evaluate(x)
-    weights = np.array([_unit(x[n * K : (n + 1) * K]) for n in range(N)])
+    if weights == "evidence" and E > 1:
+        omega = evidence_weights(equilibrium_evidence(model, obs, pis, cands, seed=seed))
+    theta = np.array([_unit(x[n * K : (n + 1) * K]) for n in range(N)])
     notes = [
         f"{model.agents[n]} was never seen: it keeps the prior weights" for n, p in enumerate(pats) if p.first is None
     ]
     return Learned(
         policies=pis,
         interactions=True,
-        weights=weights,
+        weights=theta,
         equilibria=cands,
         equilibrium_weights=omega,
         objective=value,

@@ -64,7 +64,13 @@ _Scalar = Annotated[
 #: checked by name against the method itself and must be scalars (a bool, number, string or null).
 OPTION_TYPES: dict[str, dict[str, Any]] = {
     "mirl": {"max_evaluations": _Count, "search": _Name},
-    "mirl-interaction": {"max_evaluations": _Count, "rollouts_per_candidate": _Count, "seed": _Seed, "search": _Name},
+    "mirl-interaction": {
+        "max_evaluations": _Count,
+        "rollouts_per_candidate": _Count,
+        "seed": _Seed,
+        "search": _Name,
+        "weights": _Name,
+    },
     "rl": {"model": _Name, "deterministic": StrictBool},
 }
 
