@@ -1,0 +1,12 @@
+# The v2 hallway's learners after issue 12's first fixes (the kept-best search, features
+# counted alike), with MaxEnt alone beside them: what each step of the learner adds. The
+# same episodes as v2-hallway-low (same root seed, config and point), so the
+# bound and known-policy there pair with these rows. The reacting subject.
+name: v2-hallway-learners-low
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config: [hallway-v2]
+  method: [maxent, mirl, mirl-interaction]
+  observability: [0.14]
+  observe_steps: [50]
