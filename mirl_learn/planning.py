@@ -119,6 +119,7 @@ class PlanningPolicy(SubjectPolicy):
         self.decision: Decision | None = None
         self.left_start = False
         self.go_value: float | None = None
+        self._last_step: tuple[int, npt.NDArray[np.int64], Decision, int] | None = None  # for overlay
 
     def act(self, view: SubjectView) -> int:
         if self.settings.planner == "react":
@@ -144,15 +145,18 @@ class PlanningPolicy(SubjectPolicy):
             rounds=self.rounds,
             learn_seconds=self.learn_seconds,
             plan_seconds=self.plan_seconds,
-            plan_value=self.go_value
-            if self.settings.planner == "react"
-            else None
-            if self.plan is None
-            else self.plan.value,
+            plan_value=self._plan_value(),
             projection=self.projection,
             projection_t0=self.plan_t0 if self.projection is not None else None,
             notes=tuple(self.notes),
         )
+
+    def _plan_value(self) -> float | None:
+        """The value of the plan L went with: react's 2 P(success) - 1 when it left S, else
+        the committed plan's value (None: no plan)."""
+        if self.settings.planner == "react":
+            return self.go_value
+        return None if self.plan is None else self.plan.value
 
     def _refit(self, view: SubjectView) -> tuple[Learned, Observations]:
         """The model of the patrollers at ``view`` (refit every ``relearn_every`` steps) and
@@ -230,6 +234,7 @@ class PlanningPolicy(SubjectPolicy):
             deadline=s.deadline,
         )
         self.decision = d
+        self._last_step = (t, forecast, d, view.pose)
         if on_start and d.chosen is not None and self.go_value is None:
             occ = occupancy(forecast, model.patroller.n_poses)
             self.projection = cell_occupancy(model.patroller, occ)
@@ -262,7 +267,10 @@ class PlanningPolicy(SubjectPolicy):
             self.projection = cell_occupancy(model.patroller, occ)
 
     def overlay(self, t: int) -> dict[str, Any]:
-        """The predicted watch and L's plan."""
+        """The predicted watch and L's plan (for ``react``: the watch its last forecast
+        predicted for time ``t``, and the route of the option it chose)."""
+        if self.settings.planner == "react":
+            return self._react_overlay(t)
         out: dict[str, Any] = {}
         if self.plan is not None and self.plan_t0 is not None and self.watch is not None:
             k = t - self.plan_t0
@@ -273,4 +281,24 @@ class PlanningPolicy(SubjectPolicy):
                 out["occupancy"] = np.clip(grid, 0.0, 1.0)
             if k >= 0:
                 out["plan"] = [(r, c) for _, r, c in self.plan.path()]
+        return out
+
+    def _react_overlay(self, t: int) -> dict[str, Any]:
+        if self._last_step is None or self.routes is None:
+            return {}
+        t_dec, forecast, decision, pose = self._last_step
+        k = t - t_dec
+        if not 0 <= k < forecast.shape[1]:
+            return {}
+        model = self.model
+        watch = watch_from_poses(model, occupancy(forecast[:, k : k + 1], model.patroller.n_poses))[0]  # (Cs,)
+        grid = np.zeros(model.grid_map.chars.shape)
+        cells = model.subject.cells
+        grid[cells[:, 0], cells[:, 1]] = watch
+        out: dict[str, Any] = {"occupancy": np.clip(grid, 0.0, 1.0)}
+        chosen = decision.chosen
+        if chosen is not None:
+            target = -1 if chosen.kind == "back" else chosen.goal
+            rc = model.subject.pose_rc
+            out["plan"] = [(int(rc[q, 0]), int(rc[q, 1])) for q in self.routes.route(target, pose)]
         return out

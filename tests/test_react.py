@@ -299,3 +299,31 @@ def test_a_reacting_trial_beats_the_committed_route_on_a_known_episode() -> None
     assert sum(r.success for r in react) >= sum(r.success for r in routes)
     assert all(r.go_time is None or r.go_time >= 100 for r in react)
     assert all(r.plan_value is None or -1.0 <= r.plan_value <= 1.0 for r in react)
+
+
+def test_the_reacting_subject_draws_its_forecast_and_route() -> None:
+    """After its first decision the overlay holds the watch its forecast predicts for the
+    frame's time (a probability per cell) and, once it goes, the route it chose."""
+    from mirl_learn.methods import get_method
+
+    model = world_model(resolve_config(None, "hallway-v2", observability=1.0))
+    policy = get_method("known-policy")
+    driver = SubjectDriver(model, policy, rng=np.random.default_rng(0), settings=SubjectSettings(observe_steps=5))
+    world = PatrolWorld(model, observability=1.0)
+    world.reset(np.random.default_rng(2))
+    assert driver.overlay(world) == {}
+    planned = False
+    for _ in range(120):
+        action = driver(world)
+        world.step(None, action)
+        if world.detected or world.at_goal:
+            break
+        out = driver.overlay(world)
+        if world.t > 6:
+            grid = out["occupancy"]
+            assert grid.shape == model.grid_map.chars.shape
+            assert 0.0 <= grid.min() <= grid.max() <= 1.0
+        if "plan" in out:
+            planned = True
+            assert all(model.subject.cell_index[r, c] >= 0 for r, c in out["plan"])
+    assert planned
