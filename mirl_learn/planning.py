@@ -31,6 +31,7 @@ import numpy.typing as npt
 from mirl_env.constants import Action
 from mirl_env.model import Motion
 from mirl_env.world import WorldModel
+from mirl_learn.dynamics import estimated_model
 from mirl_learn.learned import Learned
 from mirl_learn.observations import Observations, from_sightings
 from mirl_learn.planner import Plan, RoutePlan, plan, plan_routes, watch_from_poses
@@ -97,6 +98,7 @@ class PlanningPolicy(SubjectPolicy):
 
     def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
         self.model = view.model
+        self.patrol_model = view.model  # L's model of the patrollers' dynamics (its estimate, if it makes one)
         self.rng = rng
         self.settings = settings
         self.next_decision = settings.observe_steps
@@ -165,7 +167,15 @@ class PlanningPolicy(SubjectPolicy):
         obs = from_sightings(model, view.sightings, model.visible(view.observability))
         t0 = time.perf_counter()
         if self.learned is None or self.learned_at is None or t - self.learned_at >= self.settings.relearn_every:
-            self.learned = self.learn(model, obs)
+            if self.settings.dynamics == "estimated":
+                self.patrol_model, est = estimated_model(model, obs)
+                self.notes.append(
+                    "L kept the noise it was told: it saw no patroller move"
+                    if est is None
+                    else f"t={t}: L estimated the patrollers' noise: success {est.success:.2f}, "
+                    f"failure {est.failure} (from {est.pairs} moves)"
+                )
+            self.learned = self.learn(self.patrol_model, obs)
             self.learned_at = t
             self.rounds += 1
         self.learn_seconds += time.perf_counter() - t0
@@ -177,8 +187,9 @@ class PlanningPolicy(SubjectPolicy):
     ) -> tuple[Tracker, Rollouts, int]:
         """Rollouts of the patrollers from their last sightings up to ``steps_ahead`` steps
         after now, conditioned on what L did not see from S until now; the tracker is left at
-        the end, and ``begin`` is the rollouts' first time."""
-        model, t = self.model, view.t
+        the end, and ``begin`` is the rollouts' first time. They step by L's model of the
+        patrollers (:attr:`patrol_model`)."""
+        model, t = self.patrol_model, view.t
         starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
         begin = min([st[1] for st in starts if st is not None], default=t)
         tracker = Tracker(

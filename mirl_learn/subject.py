@@ -52,6 +52,8 @@ __all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "Subje
 
 #: The planners of the planning methods: the reacting subject first (the default).
 PLANNERS = ("react", "routes", "mdp")
+#: How L comes by the patrollers' transition model.
+DYNAMICS = ("given", "estimated")
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +107,10 @@ class SubjectSettings:
             is at least this (lowered by the deadline term).
         deadline: ``react``'s deadline term: in the last ``deadline`` steps in which a route
             still fits, the threshold falls linearly to 0 (0: no deadline term).
+        dynamics: ``"given"``, L models the patrollers' noise as the config tells it
+            (``patrollers.model``, the world's own by default); ``"estimated"``, it estimates
+            the noise from its sightings at every fit (:func:`mirl_learn.dynamics.estimated_model`)
+            and learns, projects and plans with the estimate.
     """
 
     observe_steps: int = 200
@@ -116,16 +122,19 @@ class SubjectSettings:
     planner: str = "react"
     threshold: float = 0.8
     deadline: int = 40
+    dynamics: str = "given"
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
             raise UsageError(f"planner must be one of {list(PLANNERS)}, got {self.planner!r}")
+        if self.dynamics not in DYNAMICS:
+            raise UsageError(f"dynamics must be one of {list(DYNAMICS)}, got {self.dynamics!r}")
         th = self.threshold
         if isinstance(th, bool) or not isinstance(th, int | float) or not 0.0 <= th <= 1.0:
             raise UsageError(f"threshold must be a probability in [0, 1], got {th!r}")
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name in ("planner", "threshold"):
+            if f.name in ("planner", "threshold", "dynamics"):
                 continue
             low = 1 if f.name == "n_rollouts" else 0
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:

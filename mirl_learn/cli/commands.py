@@ -136,7 +136,12 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
         log_path=out / "episode.jsonl",
         gif_path=None if args.no_gif else out / "episode.gif",
         ascii=args.ascii,
-        agent_options={"planner": args.planner, "threshold": args.threshold, "deadline": args.deadline},
+        agent_options={
+            "planner": args.planner,
+            "threshold": args.threshold,
+            "deadline": args.deadline,
+            "dynamics": args.dynamics,
+        },
     )
     if args.ascii:
         print(reports.frames(result.ascii_frames))

@@ -18,7 +18,7 @@ from mirl_learn.cli.commands import (
     cmd_sweep_import,
     cmd_train_rl,
 )
-from mirl_learn.subject import PLANNERS, SubjectSettings
+from mirl_learn.subject import DYNAMICS, PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
 
@@ -161,6 +161,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_probability,
         default=SubjectSettings.threshold,
         help=f"react: leave S when the forecast P(success) reaches this (default {SubjectSettings.threshold})",
+    )
+    p.add_argument(
+        "--dynamics",
+        choices=list(DYNAMICS),
+        default=SubjectSettings.dynamics,
+        help="given: L models the patrollers' noise as the config says (default); estimated: it "
+        "estimates it from its sightings",
     )
     p.add_argument(
         "--deadline",
