@@ -12,7 +12,8 @@ bound (the share of its episodes that admit an undetected route), then exact McN
 tests (two-sided binomial test on the discordant pairs; scipy) for: each method against
 the bound on its episodes, known-policy against each other method, each method against
 random, the learners against each other, and each labelled method against its unlabelled
-twin. ``b`` counts episodes only
+twin. For the methods that learn it adds their mean policy agreement with the true policies
+and paired t-tests of it between every two of them. ``b`` counts episodes only
 the first succeeds in, ``c`` only the second.
 """
 
@@ -30,6 +31,22 @@ from mirl_learn.metrics import wilson
 from mirl_learn.results import read_results
 
 Point = tuple[str, str, str, str]  # config, observability, observe_steps, max_steps
+
+
+def load_agreement(arguments: list[str]) -> dict[Point, dict[str, dict[str, float]]]:
+    """``agree[point][method][seed]``: the mean policy agreement over the patrollers, for
+    the methods that learn."""
+    agree: dict[Point, dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
+    for arg in arguments:
+        directory, _, label = arg.partition(":")
+        for r in read_results(Path(directory)):
+            values = [float(v) for k, v in r.items() if k.startswith("agreement_") and v not in ("", None)]
+            if r.get("error") or not values:
+                continue
+            point = (r["config"], r["observability"], r["observe_steps"], r.get("max_steps", ""))
+            name = f"{r['method']} ({label})" if label else r["method"]
+            agree[point][name][r["seed"]] = sum(values) / len(values)
+    return agree
 
 
 def load(arguments: list[str]) -> dict[Point, dict[str, dict[str, int]]]:
@@ -87,6 +104,7 @@ def main() -> int:
     args = parser.parse_args()
     try:
         table = load(args.sweeps)
+        agreement = load_agreement(args.sweeps)
     except (FileNotFoundError, NotADirectoryError, ValueError) as exc:
         print(f"paired_table: {exc}", file=sys.stderr)
         return 2
@@ -99,7 +117,21 @@ def main() -> int:
             lo, hi = wilson(wins, n)
             rates[m] = {"n": n, "success": wins / n, "ci95": [lo, hi]}
         tests = [{"first": a, "second": b, **mcnemar(table[point][a], table[point][b])} for a, b in pairs(methods)]
-        report.append({"point": point, "rates": rates, "tests": tests})
+        learners = agreement.get(point, {})
+        means = {m: float(sum(v.values()) / len(v)) for m, v in learners.items()}
+        agree_tests = []
+        names = list(learners)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                common = sorted(set(learners[a]) & set(learners[b]))
+                if len(common) > 1:
+                    t = stats.ttest_rel([learners[a][k] for k in common], [learners[b][k] for k in common])
+                    agree_tests.append(
+                        {"first": a, "second": b, "n": len(common), "t": float(t.statistic), "p": float(t.pvalue)}
+                    )
+        report.append(
+            {"point": point, "rates": rates, "tests": tests, "agreement": means, "agreement_tests": agree_tests}
+        )
     if args.json:
         print(json.dumps(report))
         return 0
@@ -115,6 +147,14 @@ def main() -> int:
         )
         for t in entry["tests"]:
             print(f"| {t['first']} | {t['second']} | {t['n']} | {t['b']} | {t['c']} | {t['p']:.2g} |")
+        if entry["agreement"]:
+            print("\nPolicy agreement over poses (mean over the patrollers), and paired t-tests:\n")
+            print("| method | mean agreement |\n| --- | --- |")
+            for m, v in entry["agreement"].items():
+                print(f"| {m} | {v:.3f} |")
+            print("\n| first | second | paired fits | t | p |\n| --- | --- | --- | --- | --- |")
+            for t in entry["agreement_tests"]:
+                print(f"| {t['first']} | {t['second']} | {t['n']} | {t['t']:.2f} | {t['p']:.2g} |")
         print()
     return 0
 

@@ -1,0 +1,18 @@
+name: v2-hallway-learners
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config:
+  - hallway-v2
+  method:
+  - maxent
+  - mirl
+  - mirl-interaction
+  observability:
+  - 1.0
+  observe_steps:
+  - 100
+  max_steps:
+  - null
+method_options: {}
+subject: {}
