@@ -22,10 +22,18 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mirl_env.constants import Action
 from mirl_env.logs import EpisodeLog, LogError
-from mirl_env.world import WorldModel
+from mirl_env.world import PatrolWorld, WorldModel
 
-__all__ = ["Observations", "ObservedInteraction", "from_log", "from_sightings", "identifiable_actions"]
+__all__ = [
+    "Observations",
+    "ObservedInteraction",
+    "from_log",
+    "from_sightings",
+    "identifiable_actions",
+    "watch_from_start",
+]
 
 
 @dataclass(frozen=True)
@@ -226,3 +234,18 @@ def concatenate(observations: Sequence[Observations]) -> Observations:
         observed_states=np.logical_or.reduce([o.observed_states for o in observations]),
         interactions=interactions,
     )
+
+
+def watch_from_start(model: WorldModel, observability: float | None, steps: int, seed: int) -> Observations:
+    """What L learns from watching at S for ``steps`` steps while it holds still, in the
+    episode seeded by ``seed``: a :class:`~mirl_env.world.PatrolWorld` with L's STOP at every
+    step, its sightings at t = 0..steps through :func:`from_sightings` (for diagnosis and
+    benchmark scripts, and tests)."""
+    world = PatrolWorld(model, observability=observability)
+    world.reset(np.random.default_rng(seed))
+    seen = np.full((len(model.agents), steps + 1), -1, dtype=np.int64)
+    for t in range(steps + 1):
+        if t:
+            world.step(None, int(Action.STOP))
+        seen[:, t] = [p if s else -1 for p, s in zip(world.patrollers, world.seen_now, strict=True)]
+    return from_sightings(model, seen, model.visible(world.observability))

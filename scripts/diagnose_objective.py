@@ -30,24 +30,11 @@ import sys
 import numpy as np
 from scipy import stats
 
-from mirl_env.constants import Action
-from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
+from mirl_env.world import WorldModel, resolve_config, world_model
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.metrics import policy_agreement
 from mirl_learn.mirl import StarObjective, search_weights
-from mirl_learn.observations import Observations, from_sightings
-
-
-def watch(model: WorldModel, observability: float, steps: int, seed: int) -> Observations:
-    """What L sees from S in ``steps`` steps at ``observability`` (seed ``seed``)."""
-    world = PatrolWorld(model, observability=observability)
-    world.reset(np.random.default_rng(seed))
-    seen = np.full((len(model.agents), steps + 1), -1, dtype=np.int64)
-    for t in range(steps + 1):
-        if t:
-            world.step(None, int(Action.STOP))
-        seen[:, t] = [p if s else -1 for p, s in zip(world.patrollers, world.seen_now, strict=True)]
-    return from_sightings(model, seen, model.visible(observability))
+from mirl_learn.observations import Observations, watch_from_start
 
 
 def diagnose(model: WorldModel, obs: Observations, n: int, max_evaluations: int) -> dict | None:
@@ -107,7 +94,7 @@ def main() -> int:
     rows = []
     for f in args.observability:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            obs = watch(model, f, args.observe_steps, seed)
+            obs = watch_from_start(model, f, args.observe_steps, seed)
             for n in range(len(model.agents)):
                 d = diagnose(model, obs, n, args.max_evaluations)
                 if d is not None:

@@ -180,7 +180,7 @@ def test_penetrate_runs_the_v2_world_by_default_and_reports_the_bound(
     ("flag", "value", "message"),
     [
         ("--threshold", "1.5", "probability"),
-        ("--threshold", "high", "probability"),
+        ("--threshold", "high", "expected a number"),
         ("--deadline", "-2", ">= 0"),
         ("--planner", "astar", "invalid choice"),
     ],

@@ -6,24 +6,17 @@ import numpy as np
 import pytest
 
 import mirl_env
-from mirl_env.world import PatrolWorld, WorldModel
+from mirl_env.world import WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.methods import get_method
 from mirl_learn.metrics import policy_agreement
 from mirl_learn.mirl import StarObjective, maxent_fit, mirl_star, search_weights
-from mirl_learn.observations import Observations, from_sightings
+from mirl_learn.observations import Observations, watch_from_start
 
 
 def _watch(config: str, f: float, steps: int, seed: int) -> tuple[WorldModel, Observations]:
     model = mirl_env.world_model(mirl_env.load_config(config))
-    world = PatrolWorld(model, observability=f)
-    world.reset(np.random.default_rng(seed))
-    seen = np.full((world.n, steps + 1), -1, dtype=np.int64)
-    for t in range(steps + 1):
-        if t:
-            world.step(None, 1)
-        seen[:, t] = [p if s else -1 for p, s in zip(world.patrollers, world.seen_now, strict=True)]
-    return model, from_sightings(model, seen, model.visible(f))
+    return model, watch_from_start(model, f, steps, seed)
 
 
 def test_the_kept_best_search_keeps_its_start_on_a_plateau() -> None:

@@ -29,24 +29,22 @@ CONFIG_RULE = (
 )
 
 
-def _observability(text: str) -> float:
+def _unit_interval(text: str, what: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
     if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"observability must be in [0, 1], got {v}")
+        raise argparse.ArgumentTypeError(f"{what} must be in [0, 1], got {v}")
     return v
+
+
+def _observability(text: str) -> float:
+    return _unit_interval(text, "observability")
 
 
 def _probability(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {v}")
-    return v
+    return _unit_interval(text, "a probability")
 
 
 def _nonneg(text: str) -> int:
