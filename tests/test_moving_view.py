@@ -25,6 +25,7 @@ from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.sensing import line_of_sight, sight_table
 from mirl_env.world import WorldModel, resolve_config
+from mirl_learn.paths import shortest_path_policy
 
 # configs/maps/hallway.txt: L starts at S = (8, 7) in the side room, facing west; row 8 runs
 # west through the room to the corridor, column 1, which runs from (0, 1) to (16, 1)
@@ -38,15 +39,7 @@ CORRIDOR_NORTH = (2, 1)
 
 def toward(model: WorldModel, target: tuple[int, int]) -> npt.NDArray[np.int64]:
     """``a[s]``: an action of subject pose ``s`` on a shortest noiseless path to cell ``target``."""
-    nxt = model.subject.next_pose
-    goal = model.subject.pose_cell == model.subject.cell_index[target]
-    dist = np.where(goal, 0.0, np.inf)
-    while True:
-        new = np.where(goal, 0.0, np.minimum(dist, 1.0 + dist[nxt].min(axis=1)))
-        if np.array_equal(new, dist):
-            break
-        dist = new
-    return dist[nxt].argmin(axis=1)
+    return shortest_path_policy(model, frozenset({int(model.subject.cell_index[target])}))
 
 
 def walk(world: PatrolWorld, targets: list[tuple[int, int]], seed: int) -> list[tuple[int, list[int], list[bool]]]:
