@@ -1,10 +1,11 @@
 """The subject's methods, selected by name: each a :class:`~mirl_learn.subject.SubjectPolicy`.
 
-* ``known-policy``, ``maxent``, ``mirl``, ``mirl-interaction``: the observe-learn-plan-go
-  loop (:class:`~mirl_learn.planning.PlanningPolicy`); they differ only in how they model
-  the patrollers: the truth (the upper bound, which learns nothing), MaxEnt IRL on the
-  pairs L saw (the start of both mIRL* searches), mIRL* (Sec. 3.1) or mIRL*+Interaction
-  (Sec. 3.2-3.3).
+* ``known-policy``, ``maxent``, ``mirl``, ``mirl-interaction``, ``mirl-em``: the
+  observe-learn-plan-go loop (:class:`~mirl_learn.planning.PlanningPolicy`); they differ
+  only in how they model the patrollers: the truth (the upper bound, which learns
+  nothing), MaxEnt IRL on the pairs L saw (the start of the other learners), mIRL* (Sec.
+  3.1), mIRL*+Interaction (Sec. 3.2-3.3), or EM with the occluded steps and the
+  equilibrium as hidden data (:mod:`mirl_learn.em`, the authors' AAMAS 2016 follow-up).
 * ``random``: the lower bound; it ignores the observations and leaves at a random time along
   the shortest path.
 * ``clairvoyant``: the bound on any subject; it knows the episode's realised future (the
@@ -33,6 +34,7 @@ import numpy as np
 from mirl_env.constants import Action
 from mirl_env.world import WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
+from mirl_learn.em import mirl_em
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
 from mirl_learn.mirl import EQUILIBRIUM_WEIGHTS, SEARCHES, maxent_fit, mirl_interaction, mirl_star
@@ -42,6 +44,7 @@ from mirl_learn.planning import PlanningPolicy
 from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = [
+    "MIRLEM",
     "PLUGINS",
     "Clairvoyant",
     "KnownPolicy",
@@ -191,6 +194,21 @@ class MIRLInteraction(PlanningPolicy):
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_interaction(model, obs, **self.options)
+
+
+@register_method("mirl-em")
+class MIRLEM(PlanningPolicy):
+    """mirl-em: EM over what L did not see (:func:`~mirl_learn.em.em_fit`): forward-backward
+    on each patroller's pose chain through the occluded stretches, the interaction's
+    equilibrium a latent variable over the candidates, MaxEnt M-steps (L-BFGS, exact
+    gradient) on the expected counts; started from ``maxent``."""
+
+    @classmethod
+    def option_names(cls) -> list[str]:
+        return ["max_iter", "tol", "l2", "jump", "m_iter"]
+
+    def learn(self, model: WorldModel, obs: Observations) -> Learned:
+        return mirl_em(model, obs, **self.options)
 
 
 @register_method("clairvoyant")

@@ -33,9 +33,11 @@ from mirl_learn.results import read_results
 
 __all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
 
-METHODS = ["known-policy", "mirl-interaction", "mirl", "maxent", "random", "clairvoyant"]
+METHODS = ["known-policy", "mirl-interaction", "mirl", "maxent", "random", "clairvoyant", "mirl-em"]
+LEARNERS = ("mirl-em", "mirl-interaction", "mirl", "maxent")
 LABELS = {
     "known-policy": "KnownPolicy",
+    "mirl-em": "mIRL-EM",
     "mirl-interaction": "mIRL*+Interaction",
     "mirl": "mIRL*",
     "maxent": "MaxEnt",
@@ -167,7 +169,7 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
         sub = [r for r in rows if r["config"] == config]
         # Fig. 6
         fig, ax = plt.subplots(figsize=(5, 3.5))
-        for method in ("mirl-interaction", "mirl", "maxent"):
+        for method in LEARNERS:
             groups: dict[float, list[float]] = defaultdict(list)
             for r in sub:
                 if r["method"] == method and _f(r["lba_joint"]) is not None and _f(r["observability"]) is not None:
@@ -191,7 +193,7 @@ def draw_figures(directory: str | Path) -> dict[str, Any]:
         # Fig. 7a
         fig, ax = plt.subplots(figsize=(5, 3.5))
         bins = np.linspace(0, 1, 11)
-        for method in ("mirl-interaction", "mirl", "maxent"):
+        for method in LEARNERS:
             pts = [
                 (float(r["lba_joint"]), int(r["success"]))
                 for r in sub

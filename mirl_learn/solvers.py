@@ -2,11 +2,14 @@
 
 Array axes: ``V[s]``, ``Q[s, a]``, ``pi[s, a]`` for stationary and ``V[t, s]``,
 ``Q[t, s, a]``, ``pi[t, s, a]`` for time-indexed quantities; ``D[t, s]`` visitation.
-No Python loop runs over states or actions; the finite-horizon passes loop over time.
+No Python loop runs over states or actions; the finite-horizon passes loop over time, each
+step in preallocated buffers with scipy's CSR kernel called directly (:func:`_csr_matvec`),
+the same operations as the plain numpy and scipy expressions, so the same bits.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -16,6 +19,11 @@ import scipy.sparse.linalg as spla
 
 from mirl_env.mdp import value_iteration as _sparse_value_iteration
 from mirl_learn.mdp import TabularMDP
+
+try:  # scipy's own CSR kernel, the one ``csr_matrix @ vector`` calls (private: see _csr_matvec)
+    from scipy.sparse._sparsetools import csr_matvec as _SCIPY_CSR_MATVEC
+except ImportError:  # pragma: no cover - a scipy without it: the public operator
+    _SCIPY_CSR_MATVEC = None
 
 __all__ = [
     "NEWTON_MAX_STATES",
@@ -30,6 +38,44 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+
+#: ``y += M @ x`` in place, scipy's CSR kernel (``csr_matvec(n_row, n_col, indptr, indices,
+#: data, x, y)``), or None to use the public operator; tests set it to None to check that both
+#: paths agree.
+_CSR_MATVEC: Callable[..., None] | None = _SCIPY_CSR_MATVEC
+
+
+def _csr_matvec(M: sp.csr_matrix) -> Callable[[FloatArray, FloatArray], None]:
+    """``kernel(x, y)`` overwrites ``y`` with ``M @ x``, bit for bit what the operator gives.
+
+    ``x`` (n_col,) and ``y`` (n_row,) must be C-contiguous float64 arrays (``y`` a buffer
+    the caller owns, which may be a row of a larger array); they are not checked, as the
+    finite-horizon passes call the kernel once a step. With scipy's private kernel this is
+    what ``M @ x`` does without its dispatch and allocation (zero the output, then
+    ``csr_matvec``, which adds ``M @ x`` to it); without it, or for a matrix the kernel does
+    not take as it is, the public operator.
+    """
+    kernel = _CSR_MATVEC
+    n_row, n_col = M.shape
+    indptr, indices, data = M.indptr, M.indices, M.data
+    if (
+        kernel is None
+        or data.dtype != np.float64
+        or indices.dtype != indptr.dtype
+        or indptr.dtype not in (np.int32, np.int64)
+        or not (data.flags.c_contiguous and indices.flags.c_contiguous and indptr.flags.c_contiguous)
+    ):
+
+        def public(x: FloatArray, y: FloatArray) -> None:
+            y[...] = M @ x
+
+        return public
+
+    def private(x: FloatArray, y: FloatArray) -> None:
+        y.fill(0.0)
+        kernel(n_row, n_col, indptr, indices, data, x, y)
+
+    return private
 
 
 def _discount(mdp: TabularMDP) -> float:
@@ -65,7 +111,8 @@ def _as_stochastic(pi: npt.ArrayLike, S: int, A: int) -> FloatArray:
     # a time-indexed policy is checked at its first and last step (checking all of a
     # (H, S, A) array would cost as much as computing it)
     probe = arr if arr.ndim == 2 else arr[[0, -1]]
-    if (probe < -1e-12).any() or not np.allclose(probe.sum(axis=-1), 1.0, atol=1e-6):
+    # np.allclose(sums, 1.0, atol=1e-6) (so rtol 1e-5; NaN and inf fail), without its overhead
+    if (probe < -1e-12).any() or not (np.abs(probe.sum(axis=-1) - 1.0) <= 1e-6 + 1e-5).all():
         raise ValueError("policy rows must be probability distributions over actions")
     return arr
 
@@ -204,22 +251,54 @@ def soft_value_iteration(
     V = np.empty((H, S))
     Qs = np.empty((H, A, S), dtype=dtype) if keep_q else None
     pi = np.empty((H, A, S), dtype=dtype)
-    Q = np.array(R, dtype=np.float64)  # Q_{H-1} = R
+    # R[a, s] compact (a state reward is a broadcast view): added once a step
+    _soft_backward(_csr_matvec(Tam), np.ascontiguousarray(R), gamma, V, Qs, pi)
+    return SoftVI(V, None if Qs is None else Qs.transpose(0, 2, 1), pi.transpose(0, 2, 1))
+
+
+def _soft_backward(
+    matvec: Callable[[FloatArray, FloatArray], None],
+    R: FloatArray,
+    gamma: float,
+    V: FloatArray,
+    Qs: npt.NDArray[np.floating] | None,
+    pi: npt.NDArray[np.floating],
+) -> None:
+    """The finite-horizon soft backups, filling ``V[t, s]`` (H, S), ``Qs[t, a, s]`` (H, A, S)
+    (unless None) and ``pi[t, a, s]`` (H, A, S) in place, from ``t = H - 1`` down to 0.
+
+    ``matvec(x, y)`` sets ``y[a * S + s] = (T_action_major @ x)[a * S + s]`` for ``x`` (S,)
+    (see :func:`_csr_matvec`); ``R[a, s]`` (A, S). Each step runs in three preallocated
+    buffers, ``Q[a, s]`` (A, S) and ``m[s]``, ``z[s]`` (S,), with the float64 operations of
+    the plain expressions in their order: ``Q = T V_{t+1}``, ``Q *= gamma`` (unless 1),
+    ``Q += R``; ``m = Q.max(0)``; ``Q = exp(Q - m)``; ``z = Q.sum(0)``; ``V_t = m + log z``;
+    ``pi_t = Q / z``. So the results are the same bits, without the new arrays and the
+    operator dispatch of every step, which at a few hundred states cost as much as the
+    sparse product.
+    """
+    H, (A, S) = V.shape[0], R.shape
+    Q = np.empty((A, S))
+    q = Q.reshape(-1)  # the same memory, (A*S,): row a*S + s of T_action_major
+    m, z = np.empty(S), np.empty(S)
+    maximum, add, exp, log, divide = np.maximum.reduce, np.add.reduce, np.exp, np.log, np.divide
     for t in range(H - 1, -1, -1):
-        if t < H - 1:
-            Q = (Tam @ V[t + 1]).reshape(A, S)
+        if t == H - 1:
+            np.copyto(Q, R)  # V_H = 0: Q_{H-1} = R
+        else:
+            matvec(V[t + 1], q)
             if gamma != 1.0:
                 Q *= gamma
             Q += R
         if Qs is not None:
             Qs[t] = Q
-        m = Q.max(axis=0)
-        Q -= m  # in place: Q is a fresh array each step
-        np.exp(Q, out=Q)
-        z = Q.sum(axis=0)
-        V[t] = m + np.log(z)
-        np.divide(Q, z, out=pi[t], casting="same_kind")
-    return SoftVI(V, None if Qs is None else Qs.transpose(0, 2, 1), pi.transpose(0, 2, 1))
+        maximum(Q, axis=0, out=m)
+        Q -= m
+        exp(Q, out=Q)
+        add(Q, axis=0, out=z)
+        v = V[t]
+        log(z, out=v)
+        v += m
+        divide(Q, z, out=pi[t], casting="same_kind")
 
 
 #: Up to this many states ``soft_value_iteration(method="auto")`` solves the discounted
@@ -274,10 +353,34 @@ def state_visitation(
     pi_as = np.swapaxes(pi_sa, -1, -2)  # [.., a, s]: contiguous for policies from soft_value_iteration
     D = np.empty((H, S))
     D[0] = start
-    for t in range(H - 1):
-        p = pi_as[t] if pi_as.ndim == 3 else pi_as
-        D[t + 1] = TT @ (p * D[t]).ravel()
+    if np.result_type(pi_as.dtype, np.float64) != np.float64:  # e.g. complex: the plain expressions
+        for t in range(H - 1):
+            p = pi_as[t] if pi_as.ndim == 3 else pi_as
+            D[t + 1] = TT @ (p * D[t]).ravel()
+        return D
+    if pi_as.ndim == 2:
+        pi_as = np.ascontiguousarray(pi_as)  # read once a step: compact it once
+    _forward(_csr_matvec(TT), pi_as, D)
     return D
+
+
+def _forward(matvec: Callable[[FloatArray, FloatArray], None], pi_as: npt.NDArray[np.generic], D: FloatArray) -> None:
+    """The finite-horizon forward pass ``D[t + 1, s'] = sum_{s, a} T[s*A + a, s'] pi[t, a, s]
+    D[t, s]``, in place in ``D[t, s]`` (H, S) from its given ``D[0]``.
+
+    ``pi_as`` is ``pi[t, a, s]`` (>= H - 1, A, S) or a stationary ``pi[a, s]`` (A, S), of a
+    dtype that promotes with float64 to float64; ``matvec(x, y)`` sets ``y = TT @ x`` for
+    ``TT = T_action_major.T`` (S, A*S) (see :func:`_csr_matvec`). The same bits as
+    ``D[t + 1] = TT @ (pi[t] * D[t]).ravel()``, in one preallocated (A, S) buffer.
+    """
+    H = D.shape[0]
+    x = np.empty(pi_as.shape[-2:])  # x[a, s] = pi[t, a, s] D[t, s]
+    flat = x.reshape(-1)
+    multiply = np.multiply
+    stationary = pi_as.ndim == 2
+    for t in range(H - 1):
+        multiply(pi_as if stationary else pi_as[t], D[t], out=x)
+        matvec(flat, D[t + 1])
 
 
 def state_action_visitation(

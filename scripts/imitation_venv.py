@@ -10,6 +10,7 @@ creates ``.venv-imitation/`` at the repository's root (ignored by git) on first 
 
 (with ``--find-links /opt/wheels`` when that directory exists, as in ``scripts/venv.sh``; a few minutes and
 about 1.7 GB). Delete the directory to rebuild it; a change of :data:`REQUIREMENTS` rebuilds it by itself.
+``python3 scripts/imitation_venv.py --setup`` builds it (any python 3 will do) and prints its python.
 
 Run by that environment's python, this file is the runner. It imports neither mirl nor pickle: it reads an
 MDP that ``TabularMDP.save_npz`` wrote (``T_data``, ``T_indices``, ``T_indptr``: CSR ``T[s*A + a, s']``;
@@ -119,6 +120,9 @@ def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 
 def main() -> None:
+    if sys.argv[1:] == ["--setup"]:  # build the environment (scripts/imitation_load.py runs in it)
+        print(imitation_python())
+        return
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("mdp", help="an MDP written by TabularMDP.save_npz")
     parser.add_argument("--repeats", type=int, default=3)

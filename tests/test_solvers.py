@@ -13,6 +13,7 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 import mirl_env
+from mirl_learn import solvers
 from mirl_learn.mdp import TabularMDP, patroller_mdp
 from mirl_learn.solvers import (
     greedy_policy,
@@ -500,6 +501,191 @@ def test_discounted_visitation_properties(seed):
     # the discounted return is the visitation-weighted reward
     V, _ = policy_evaluation(mdp, pi)
     assert mdp.p0 @ V == pytest.approx((Dsa * mdp.reward_sa).sum(), rel=1e-9)
+
+
+# --------------------------------------------------------------------------- finite-horizon kernels
+# The finite-horizon passes run in preallocated buffers with scipy's CSR kernel called
+# directly. Here they are checked against references written independently: dense numpy
+# with scipy's logsumexp (1e-12), and the plain sparse expressions they replace (the same
+# bits: mIRL*'s expected features, and so the golden table, go through state_visitation).
+
+
+def sparse_random_mdp(rng: np.random.Generator, S: int, A: int, *, k: int = 4, **kw) -> TabularMDP:
+    """A random T with up to ``k`` successors a row (about as sparse as a patroller's)."""
+    rows = np.repeat(np.arange(S * A), k)
+    cols = rng.integers(0, S, S * A * k)
+    T = sp.csr_matrix((rng.random(S * A * k) + 0.05, (rows, cols)), shape=(S * A, S))  # duplicates summed
+    T = sp.csr_matrix(T.multiply(1.0 / np.asarray(T.sum(axis=1))))
+    sa = kw.pop("sa_reward", True)
+    R = 3.0 * rng.normal(size=(S, A) if sa else S)
+    return TabularMDP(T, R, rng.dirichlet(np.ones(S)), A, kw.pop("horizon", None), kw.pop("gamma", None))
+
+
+def plain_soft_vi(mdp: TabularMDP, H: int, dtype=np.float64):
+    """The finite-horizon soft backups as plain expressions (a new array a step, the operator)."""
+    S, A = mdp.n_states, mdp.n_actions
+    g = 1.0 if mdp.gamma is None else float(mdp.gamma)
+    R = np.ascontiguousarray(mdp.reward_sa.T)  # R[a, s]
+    V, Qs, pi = np.empty((H, S)), np.empty((H, A, S), dtype=dtype), np.empty((H, A, S), dtype=dtype)
+    Q = R.copy()
+    for t in range(H - 1, -1, -1):
+        if t < H - 1:
+            Q = (mdp.T_action_major @ V[t + 1]).reshape(A, S)
+            if g != 1.0:
+                Q = Q * g
+            Q = Q + R
+        Qs[t] = Q
+        m = Q.max(axis=0)
+        e = np.exp(Q - m)
+        z = e.sum(axis=0)
+        V[t] = m + np.log(z)
+        pi[t] = e / z
+    return V, Qs.transpose(0, 2, 1), pi.transpose(0, 2, 1)
+
+
+def plain_visitation(mdp: TabularMDP, pi: np.ndarray, H: int, p0: np.ndarray) -> np.ndarray:
+    """``D[t + 1] = TT @ (pi[t] * D[t])`` as plain expressions; ``pi`` (S, A) or (>= H, S, A)."""
+    TT = mdp.T_action_major_transpose
+    D = np.empty((H, mdp.n_states))
+    D[0] = p0
+    for t in range(H - 1):
+        p = pi[t] if pi.ndim == 3 else pi
+        D[t + 1] = TT @ (p.T * D[t]).ravel()
+    return D
+
+
+def dense_visitation(mdp: TabularMDP, pi: np.ndarray, H: int, p0: np.ndarray) -> np.ndarray:
+    S, A = mdp.n_states, mdp.n_actions
+    T = mdp.T.toarray().reshape(S, A, S)
+    D = np.empty((H, S))
+    D[0] = p0
+    for t in range(H - 1):
+        p = pi[t] if pi.ndim == 3 else pi
+        D[t + 1] = np.einsum("s,sa,sat->t", D[t], p, T)
+    return D
+
+
+#: (S, A, H): a one-state one-action MDP, tiny ones, a horizon of 1 and 2, and ones of
+#: patroller sizes.
+KERNEL_SIZES = [(1, 1, 4), (2, 3, 1), (2, 3, 2), (7, 2, 9), (40, 5, 30), (300, 5, 25), (800, 5, 12)]
+
+
+@pytest.fixture(params=[False, True], ids=["private-kernel", "public-operator"])
+def kernel_path(request, monkeypatch):
+    """Run a test with scipy's private CSR kernel, then with the public operator only."""
+    if request.param:
+        monkeypatch.setattr(solvers, "_CSR_MATVEC", None)
+    elif solvers._CSR_MATVEC is None:
+        pytest.skip("this scipy has no private csr_matvec")
+    return request.param
+
+
+@pytest.mark.parametrize(("S", "A", "H"), KERNEL_SIZES)
+@pytest.mark.parametrize("gamma", [None, 0.9])
+def test_finite_soft_vi_matches_references(kernel_path, S, A, H, gamma):
+    rng = np.random.default_rng(1000 * S + A + H)
+    for sa in (True, False):
+        mdp = sparse_random_mdp(rng, S, A, horizon=H, gamma=gamma, sa_reward=sa)
+        res = soft_value_iteration(mdp)
+        V, Q, pi = plain_soft_vi(mdp, H)
+        for got, want in ((res.V, V), (res.Q, Q), (res.pi, pi)):
+            np.testing.assert_array_equal(got, want)  # the same bits as the plain expressions
+        if S <= 300:  # an independent dense reference (T[s, a, s'] dense; scipy's logsumexp)
+            Vd, Qd, pid = naive_soft_vi(mdp, H)
+            np.testing.assert_allclose(res.V, Vd, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(res.Q, Qd, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(res.pi, pid, rtol=0, atol=1e-12)
+        lean = soft_value_iteration(mdp, keep_q=False)
+        assert lean.Q is None
+        np.testing.assert_array_equal(lean.pi, res.pi)
+        np.testing.assert_array_equal(lean.V, res.V)
+
+
+def test_finite_soft_vi_float32_storage_matches_plain(kernel_path):
+    mdp = sparse_random_mdp(np.random.default_rng(5), 60, 4, horizon=15)
+    res = soft_value_iteration(mdp, dtype=np.float32)
+    V, Q, pi = plain_soft_vi(mdp, 15, dtype=np.float32)
+    assert res.pi.dtype == res.Q.dtype == np.float32
+    for got, want in ((res.V, V), (res.Q, Q), (res.pi, pi)):
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize(("S", "A", "H"), KERNEL_SIZES)
+def test_finite_visitation_matches_references(kernel_path, S, A, H):
+    rng = np.random.default_rng(S + 10 * A + 100 * H)
+    mdp = sparse_random_mdp(rng, S, A, horizon=H)
+    p0 = rng.dirichlet(np.ones(S))
+    policies = {
+        "stationary": rng.dirichlet(np.ones(A), size=S),
+        "deterministic": rng.integers(0, A, S),
+        "time-indexed, [t, s, a] in memory": rng.dirichlet(np.ones(A), size=(H + 2, S)),
+        "soft VI's, [t, a, s] in memory": soft_value_iteration(mdp).pi,
+        "float32": rng.dirichlet(np.ones(A), size=(H, S)).astype(np.float32),
+        "int one-hot": np.eye(A, dtype=np.int64)[rng.integers(0, A, S)],
+    }
+    for name, pi in policies.items():
+        pi_sa = np.eye(A)[pi] if pi.ndim == 1 else pi
+        D = state_visitation(mdp, pi, p0=p0)
+        assert D.shape == (H, S), name
+        np.testing.assert_array_equal(D, plain_visitation(mdp, pi_sa, H, p0), err_msg=name)
+        if S <= 300:
+            np.testing.assert_allclose(D, dense_visitation(mdp, pi_sa, H, p0), rtol=0, atol=1e-12, err_msg=name)
+        Dsa = state_action_visitation(mdp, pi, p0=p0)
+        np.testing.assert_array_equal(Dsa, D[:, :, None] * (pi_sa[:H] if pi_sa.ndim == 3 else pi_sa), err_msg=name)
+
+
+def test_kernel_paths_agree_on_a_patroller_mdp(hallway, monkeypatch):
+    """Soft VI and visitation on the hallway, with the private kernel and with the operator."""
+    S, A = hallway.patroller.n_poses, hallway.patroller.n_actions
+    reward = np.random.default_rng(3).normal(size=(S, A))
+    mdp = patroller_mdp(hallway, reward=reward, horizon=40, gamma=None)
+    fast = soft_value_iteration(mdp)
+    D_fast = state_visitation(mdp, fast.pi)
+    monkeypatch.setattr(solvers, "_CSR_MATVEC", None)
+    slow = soft_value_iteration(mdp)
+    for got, want in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(D_fast, state_visitation(mdp, slow.pi))
+    np.testing.assert_allclose(D_fast.sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("index_dtype", [np.int32, np.int64])
+def test_csr_matvec_is_the_operator(kernel_path, index_dtype):
+    """``_csr_matvec(M)(x, y)`` overwrites ``y`` with ``M @ x``, bit for bit, whatever ``y`` held;
+    also for unsorted indices, duplicate entries and empty rows, and into a row of a larger array."""
+    rng = np.random.default_rng(11)
+    n_row, n_col, nnz = 37, 23, 150
+    rows, cols = rng.integers(0, n_row - 3, nnz), rng.integers(0, n_col, nnz)  # the last 3 rows empty
+    coo = sp.coo_matrix((rng.normal(size=nnz), (rows, cols)), shape=(n_row, n_col))
+    order = np.argsort(rows, kind="stable")  # rows in order, columns within a row not
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n_row))])
+    M = sp.csr_matrix((coo.data[order], cols[order], indptr), shape=(n_row, n_col))  # not canonical
+    M.indices, M.indptr = M.indices.astype(index_dtype), M.indptr.astype(index_dtype)  # scipy picks int32
+    assert not M.has_sorted_indices
+    assert M.indices.dtype == index_dtype
+    x = rng.normal(size=n_col)
+    out = np.full((3, n_row), np.nan)
+    solvers._csr_matvec(M)(x, out[1])
+    np.testing.assert_array_equal(out[1], M @ x)
+    np.testing.assert_allclose(out[1], M.toarray() @ x, rtol=1e-12, atol=1e-12)
+    assert np.isnan(out[[0, 2]]).all()
+    np.testing.assert_array_equal(out[1, -3:], 0.0)
+
+
+@pytest.mark.parametrize("offset", [0.0, 5e-6, -5e-6, 1.0999e-5, -1.0999e-5, 1.2e-5, -1.2e-5, np.nan, np.inf, -np.inf])
+def test_policy_row_sums_are_checked_as_allclose_would(offset):
+    """The check of a policy's row sums decides as ``np.allclose(sums, 1, atol=1e-6)`` does."""
+    mdp = chain_mdp(horizon=3)
+    pi = np.full((5, 2), 0.5)
+    pi[2] = [0.5, 0.5 + offset]
+    accepted = bool(np.allclose(pi.sum(axis=1), 1.0, atol=1e-6))
+    for form in (pi, np.tile(pi, (3, 1, 1))):
+        if accepted:
+            assert state_visitation(mdp, form).shape == (3, 5)
+        else:
+            with pytest.raises(ValueError, match="probability distributions"):
+                state_visitation(mdp, form)
+    assert accepted == (abs(offset) <= 1.1e-5)
 
 
 # --------------------------------------------------------------------------- validation

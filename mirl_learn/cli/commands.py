@@ -21,6 +21,8 @@ from mirl_learn.seeds import evaluation_seed, record_seed
 
 __all__ = [
     "cmd_demo",
+    "cmd_export_imitation",
+    "cmd_export_minari",
     "cmd_fit",
     "cmd_penetrate",
     "cmd_plot",
@@ -157,7 +159,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     method = get_method(args.method)
     if not isinstance(method, PlanningPolicy):
-        raise UsageError(f"method {args.method!r} does not model the patrollers; use mirl or mirl-interaction")
+        raise UsageError(
+            f"method {args.method!r} does not model the patrollers; use maxent, mirl, mirl-interaction or mirl-em"
+        )
     logs = [read_episode_log(p) for p in args.logs]
     header_cfg = EnvConfig.from_dict(logs[0].header["config"], source=f"{args.logs[0]} (header config)")
     model = world_model(resolve_config(config=args.config) if args.config else header_cfg)
@@ -272,4 +276,59 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         "tensorboard": str(out / "tb") if (out / "tb").is_dir() else None,
     }
     print(reports.train_rl(result, None if ev is None else ev.summary(), as_json=args.json))
+    return 0
+
+
+# --- mirl export imitation | minari ---------------------------------------------------------------------
+
+
+def cmd_export_imitation(args: argparse.Namespace) -> int:
+    import json
+
+    from mirl_learn.export import export_imitation
+
+    manifest = export_imitation(
+        args.logs, args.out, source=args.source, interactions=args.interactions, config=args.config, force=args.force
+    )
+    if args.json:
+        print(json.dumps(manifest))
+        return 0
+    lines = [
+        f"mirl export imitation: {len(manifest['logs'])} log(s), source {manifest['source']}, interactions "
+        f"{manifest['interactions']}, {manifest['n_states']} states -> {args.out}"
+    ]
+    for agent, a in manifest["agents"].items():
+        flagged = f", {a['interacting']} flagged interacting" if manifest["interactions"] == "flag" else ""
+        lines.append(
+            f"  {agent}: {a['trajectories']} trajectories, {a['transitions']} transitions{flagged} ({a['file']})"
+        )
+    print("\n".join(lines))
+    return 0
+
+
+def cmd_export_minari(args: argparse.Namespace) -> int:
+    import json
+
+    from mirl_learn.export import export_minari
+
+    out = export_minari(
+        env_id=args.env,
+        episodes=args.episodes,
+        policy=args.policy,
+        seed=args.seed,
+        observability=args.observability,
+        max_steps=args.max_steps,
+        observe_steps=args.observe_steps,
+        dataset_id=args.dataset_id,
+        root=args.root,
+        force=args.force,
+    )
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    outcomes = ", ".join(f"{k} {v}" for k, v in out["outcomes"].items())
+    print(
+        f"mirl export minari: {out['episodes']} episode(s), {out['steps']} steps of {out['env']} with L on "
+        f"{out['policy']} ({outcomes}) -> Minari dataset {out['dataset_id']} at {out['path']}"
+    )
     return 0

@@ -6,9 +6,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import Any
 
 from mirl_learn.cli.commands import (
     cmd_demo,
+    cmd_export_imitation,
+    cmd_export_minari,
     cmd_fit,
     cmd_penetrate,
     cmd_plot,
@@ -184,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help=f"config of the world (default: the one in the first log's header). {CONFIG_RULE}",
     )
-    p.add_argument("--method", default="mirl-interaction", choices=["mirl", "mirl-interaction"])
+    p.add_argument("--method", default="mirl-interaction", choices=["maxent", "mirl", "mirl-interaction", "mirl-em"])
     p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fit)
@@ -300,4 +303,88 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_record)
+
+    _export_parsers(sub)
     return parser
+
+
+# --- mirl export imitation | minari ---------------------------------------------------------------------
+
+
+def _export_parsers(sub: Any) -> None:
+    """``mirl export imitation LOG... --out DIR`` and ``mirl export minari``: bridges to imitation's
+    trajectories and Minari's datasets (mirl_learn.export)."""
+    from mirl_learn.export import INTERACTIONS, SOURCES, minari_policies
+
+    export = sub.add_parser(
+        "export",
+        help="bridges to other libraries: `mirl export imitation LOG... --out DIR` (imitation's trajectories), "
+        "`mirl export minari` (a Minari dataset of Penetrate episodes)",
+        description="Write mirl's data for other libraries: imitation's Trajectory arrays from episode logs, or "
+        "a Minari dataset of Penetrate episodes.",
+    )
+    formats = export.add_subparsers(dest="format", required=True, metavar="FORMAT")
+    p = formats.add_parser(
+        "imitation",
+        help="episode logs as imitation Trajectory / TrajectoryWithRew arrays (one .npz per patroller)",
+        description="Write each patroller's trajectories in LOG... as the arrays of imitation's Trajectory and "
+        "TrajectoryWithRew (DIR/<agent>.npz, no pickle) and DIR/manifest.json. Load them with "
+        "scripts/imitation_load.py under the imitation venv (imitation pins gymnasium 0.29); its --mce runs "
+        "imitation's tabular MCE IRL on a saved patroller MDP (a state-only reward).",
+    )
+    p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world, or directories of them")
+    p.add_argument("--out", required=True, help="a new (or empty) output directory")
+    p.add_argument(
+        "--source",
+        choices=list(SOURCES),
+        default="truth",
+        help="truth: the true poses and executed actions (default); seen: L's sightings, each run of "
+        "consecutive sightings a trajectory of its own",
+    )
+    p.add_argument(
+        "--interactions",
+        choices=list(INTERACTIONS),
+        default="drop",
+        help="drop: split the trajectories at the steps of interaction macros and leave those out (default); "
+        "flag: keep them, infos['interacting'] marking them",
+    )
+    p.add_argument(
+        "--config", default=None, help=f"the world (default: the one in the first log's header). {CONFIG_RULE}"
+    )
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--json", action="store_true", help="print the manifest as JSON")
+    p.set_defaults(func=cmd_export_imitation, command="export imitation")
+
+    p = formats.add_parser(
+        "minari",
+        help="a Minari dataset of Penetrate episodes (needs mirl[minari])",
+        description="Run Penetrate episodes with L on a policy through minari.DataCollector and write them as a "
+        "Minari dataset (HDF5). Minari is handed the plain registered id as its eval_env: it resolves ids with "
+        "gymnasium.spec, which does not import the module of a module-qualified id (mirl_env:mirl/...).",
+    )
+    p.add_argument(
+        "--env",
+        default="mirl/Penetrate-Hallway-v2",
+        help="a Penetrate id, plain or module-qualified (default mirl/Penetrate-Hallway-v2)",
+    )
+    p.add_argument("--episodes", type=_positive, default=10, help="episodes to collect (default 10)")
+    p.add_argument(
+        "--policy",
+        choices=minari_policies(),
+        default="random",
+        help="L's policy: random (uniform random actions; default), shortest (the shortest path to a goal after "
+        "--observe-steps), random-start (the method random) or one of the subject's methods",
+    )
+    p.add_argument("--seed", type=_nonneg, default=0, help="root seed of the episodes (default 0)")
+    p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+    p.add_argument("--max-steps", type=_positive, default=None, help="episode limit (default: the env's)")
+    p.add_argument(
+        "--observe-steps", type=_nonneg, default=0, help="steps L watches at S first (not random; default 0)"
+    )
+    p.add_argument("--dataset-id", default=None, help="the dataset's id (default mirl/<env name>/<policy>-v0)")
+    p.add_argument(
+        "--root", default=None, help="the datasets directory (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)"
+    )
+    p.add_argument("--force", action="store_true", help="replace a dataset of the same id")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_export_minari, command="export minari")

@@ -56,6 +56,8 @@ MAX_SPEC_BYTES = 1_000_000
 _Name = Annotated[StrictStr, Field(min_length=1, max_length=4096)]
 _Count = Annotated[StrictInt, Field(ge=1, le=10**9)]
 _Seed = Annotated[StrictInt, Field(ge=0, le=2**63 - 1)]
+_Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+_Probability = Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)]
 _Scalar = Annotated[
     StrictBool | StrictInt | Annotated[float, Field(allow_inf_nan=False, strict=True)] | _Name | None,
     Field(union_mode="left_to_right"),
@@ -71,6 +73,7 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "search": _Name,
         "weights": _Name,
     },
+    "mirl-em": {"max_iter": _Count, "tol": _Positive, "l2": _Positive, "jump": _Probability, "m_iter": _Count},
     "rl": {"model": _Name, "deterministic": StrictBool},
 }
 
