@@ -26,10 +26,8 @@ object with the milliseconds::
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -38,41 +36,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from side_venv import VenvError, ensure_venv
+
 ROOT = Path(__file__).resolve().parent.parent
 VENV = ROOT / ".venv-imitation"
 #: pip install commands, in this order (the stamp in the environment records them).
 REQUIREMENTS = (("torch==2.13.0",), ("imitation==1.0.1",))
-WHEELS = Path("/opt/wheels")
-
-
-class VenvError(RuntimeError):
-    """The comparison environment could not be made or run (the message ends with the tool's last lines)."""
 
 
 def imitation_python(venv: Path = VENV) -> Path:
     """The python of the comparison environment ``venv``, created and installed on first use."""
-    python, stamp, want = venv / "bin" / "python", venv / ".mirl-ready", json.dumps(REQUIREMENTS)
-    with open(venv.with_name(venv.name + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # two benchmarks started at once build it once
-        if python.exists() and stamp.exists() and stamp.read_text() == want:
-            return python
-        print(f"setting up {venv} for the imitation library (first run: a few minutes) ...", file=sys.stderr)
-        _run([shutil.which("python3") or sys.executable, "-m", "venv", "--clear", str(venv)], "python3 -m venv")
-        pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
-        if WHEELS.is_dir():
-            pip += ["--find-links", str(WHEELS)]
-        for packages in REQUIREMENTS:
-            _run([*pip, *packages], f"pip install {' '.join(packages)}")
-        _run([str(python), "-c", "import imitation.algorithms.mce_irl, seals.base_envs"], "import imitation")
-        stamp.write_text(want)
-    return python
-
-
-def _run(command: list[str], what: str) -> None:
-    out = subprocess.run(command, capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        tail = "\n".join((out.stdout + out.stderr).strip().splitlines()[-5:])
-        raise VenvError(f"{what} failed (exit {out.returncode}):\n{tail}")
+    check = "import imitation.algorithms.mce_irl, seals.base_envs"
+    return ensure_venv(venv, REQUIREMENTS, check=check, purpose="the imitation library")
 
 
 def run_imitation(python: Path, mdp_npz: Path, *options: str) -> dict[str, Any]:
