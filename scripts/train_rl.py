@@ -10,6 +10,19 @@
         model) as CSV and a summary with 95% Wilson intervals as JSON beside it
     scripts/train_rl.py evaluate runs/rl/ppo --episodes 200 --seed 1
         evaluate_rl (evaluate_policy plus our outcome rates) as one JSON object
+    scripts/train_rl.py paired runs/rl-a runs/rl-b --first-seed 100000 --episodes 200 \
+        --baselines shortest-path random random-actions --observe-steps 100 --out runs/rl-paired.json
+        every model (evaluate_rl with seeds=) and baseline (evaluate_baseline) on the same
+        episodes, one per seed (first-seed .. first-seed + episodes - 1, held out: training
+        seeds its envs 0 .. n_envs - 1 plus the seed); success with 95% Wilson intervals and
+        the exact McNemar test of each model against each baseline
+    scripts/train_rl.py demos --config hallway-v2 --method known-policy --observability 1.0 \
+        --episodes 200 --stack 8 --stack-stride 4 --out runs/rl-demos/known-policy-1.0.npz
+        a demonstration file (mirl_learn.rl.demos) for `train-rl --demonstrations`: trials
+        0..N-1 of the method from t = 0, its successes kept
+    scripts/train_rl.py curve runs/rl-a runs/rl-b --out runs/rl-curves.png
+        the learning curves of training.csv: success of all training episodes, of those
+        played from S (the benchmark's start), and the curriculum's farthest start
 """
 
 from __future__ import annotations
@@ -21,7 +34,15 @@ import sys
 from pathlib import Path
 
 from mirl_learn.cli import main as mirl_main
-from mirl_learn.rl import evaluate_rl, summarise, trial_outcomes
+from mirl_learn.rl import (
+    BASELINES,
+    evaluate_baseline,
+    evaluate_rl,
+    mcnemar,
+    read_env_json,
+    summarise,
+    trial_outcomes,
+)
 
 
 def compare(argv: list[str]) -> int:
@@ -75,11 +96,150 @@ def evaluate(argv: list[str]) -> int:
     return 0
 
 
+def paired(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="train_rl.py paired")
+    p.add_argument("models", nargs="+", help="train-rl directories (all of one env and observability)")
+    p.add_argument("--first-seed", type=int, default=100_000)
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--baselines", nargs="*", default=["shortest-path", "random", "random-actions"], choices=BASELINES)
+    p.add_argument(
+        "--observe-steps",
+        type=int,
+        default=100,
+        help="the random baseline's observation (benchmark: 100 at 1.0, 50 at 0.14)",
+    )
+    p.add_argument("--out", default=None, help="write the JSON here too")
+    args = p.parse_args(argv)
+    seeds = list(range(args.first_seed, args.first_seed + args.episodes))
+    meta = read_env_json(args.models[0])
+    models = {d: evaluate_rl(d, seeds=seeds) for d in args.models}
+    baselines = {
+        b: evaluate_baseline(
+            b,
+            meta["env_id"],
+            seeds,
+            observability=meta["observability"],
+            observe_steps=args.observe_steps,
+            **{k: v for k, v in meta.get("env_kwargs", {}).items() if k != "observability"},
+        )
+        for b in args.baselines
+    }
+    rows = []
+    for name, ev in [*models.items(), *baselines.items()]:
+        lo, hi = ev.success_ci
+        rows.append(
+            {
+                "agent": name,
+                "success": ev.success_rate,
+                "ci": [lo, hi],
+                "detected": ev.detection_rate,
+                "timeout": ev.timeout_rate,
+                "mean_length": ev.mean_length,
+            }
+        )
+        print(
+            f"{name:48s} success {ev.success_rate:.3f} [{lo:.3f}, {hi:.3f}]  detected {ev.detection_rate:.3f}  "
+            f"timeout {ev.timeout_rate:.3f}  mean length {ev.mean_length:.1f}"
+        )
+    tests = []
+    for d, ev in models.items():
+        for b, bev in baselines.items():
+            t = mcnemar(ev, bev)
+            tests.append({"model": d, "baseline": b, **t})
+            print(f"{d} vs {b}: only model {t['only_a']}, only {b} {t['only_b']}, McNemar p = {t['p']:.3g}")
+    result = {
+        "seeds": [seeds[0], seeds[-1]],
+        "env_id": meta["env_id"],
+        "observability": meta["observability"],
+        "observe_steps": args.observe_steps,
+        "agents": rows,
+        "tests": tests,
+    }
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def curve(argv: list[str]) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    p = argparse.ArgumentParser(prog="train_rl.py curve")
+    p.add_argument("dirs", nargs="+", help="train-rl directories with a training.csv")
+    p.add_argument("--out", required=True, help="a PNG")
+    args = p.parse_args(argv)
+    fig, (ax, ax_d) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, height_ratios=[3, 1])
+    for d in args.dirs:
+        with (Path(d) / "training.csv").open(encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+        if len(rows) > 1 and int(rows[-1]["steps"]) - int(rows[-2]["steps"]) < 0.5 * (
+            int(rows[-2]["steps"]) - int(rows[0]["steps"])
+        ) / max(len(rows) - 2, 1):
+            rows = rows[:-1]  # the closing row of a few episodes only
+        steps = [int(r["steps"]) / 1e6 for r in rows]
+        (line,) = ax.plot(steps, [float(r["from_s_success"]) for r in rows], label=f"{Path(d).name}: from S")
+        ax.plot(steps, [float(r["success"]) for r in rows], ls=":", color=line.get_color(), label="all starts")
+        ax_d.plot(steps, [int(r["d_max"]) for r in rows], color=line.get_color())
+    ax.set_ylabel("training success (sampled actions)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax_d.set_ylabel("d_max")
+    ax_d.set_xlabel("env steps (millions)")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def demos(argv: list[str]) -> int:
+    import time
+
+    from mirl_learn.rl.demos import collect_demonstrations, save_demonstrations
+
+    p = argparse.ArgumentParser(prog="train_rl.py demos")
+    p.add_argument("--config", default="hallway-v2")
+    p.add_argument("--method", default="known-policy")
+    p.add_argument("--observability", type=float, default=None)
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--stack", type=int, default=1)
+    p.add_argument("--stack-stride", type=int, default=1)
+    p.add_argument("--observe-steps", type=int, default=0)
+    p.add_argument("--gamma", type=float, default=0.995)
+    p.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    d = collect_demonstrations(
+        args.config,
+        args.method,
+        list(range(args.first_seed, args.first_seed + args.episodes)),
+        observability=args.observability,
+        frames=args.stack,
+        stride=args.stack_stride,
+        observe_steps=args.observe_steps,
+        gamma=args.gamma,
+    )
+    out = save_demonstrations(d, args.out)
+    print(
+        f"wrote {out}: {len(d['actions'])} pairs from {d['successes']} successes of {d['episodes']} episodes "
+        f"({time.perf_counter() - t0:.0f} s)"
+    )
+    return 0
+
+
 def run(argv: list[str]) -> int:
     if argv and argv[0] == "compare":
         return compare(argv[1:])
     if argv and argv[0] == "evaluate":
         return evaluate(argv[1:])
+    if argv and argv[0] == "paired":
+        return paired(argv[1:])
+    if argv and argv[0] == "curve":
+        return curve(argv[1:])
+    if argv and argv[0] == "demos":
+        return demos(argv[1:])
     if argv and argv[0] == "train":
         argv = argv[1:]
     return mirl_main(["train-rl", *argv])

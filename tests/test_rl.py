@@ -18,7 +18,17 @@ from mirl_env.maps import load_map
 from mirl_learn.cli import main
 from mirl_learn.errors import RLDependencyError, UsageError
 from mirl_learn.methods import get_method
-from mirl_learn.rl import ALGOS, evaluate_rl, load_rl, read_env_json, summarise, train_rl, trial_outcomes, wilson
+from mirl_learn.rl import (
+    ALGOS,
+    evaluate_rl,
+    load_rl,
+    make_eval_env,
+    read_env_json,
+    summarise,
+    train_rl,
+    trial_outcomes,
+    wilson,
+)
 from mirl_learn.seeds import trial_seeds
 from mirl_learn.subject import SubjectView
 from mirl_learn.trial import run_trial
@@ -232,7 +242,7 @@ def test_goal_shaping_is_a_potential_difference() -> None:
         raw, shaped = raw + base, shaped + r
         if not terminated:
             assert r == pytest.approx(base + env._potential() - before)
-    end = 0.0 if terminated else env._potential()
+    end = env._potential()  # kept at the end of the episode, a detection's too (the fix)
     assert shaped == pytest.approx(raw + end - phi0)
     step_toward = GoalShaping(gym.make(HALLWAY, observability=OBS), scale=1.0, gamma=0.99)
     step_toward.reset(seed=0)
@@ -418,7 +428,8 @@ def test_cli_train_rl_writes_model_env_json_and_logs(
     meta = read_env_json(out)
     assert (meta["algo"], meta["seed"], meta["observability"]) == ("ppo", 2, 0.3)
     assert meta["algo_kwargs"]["n_steps"] == 128
-    assert meta["shaping"] == {"kind": "goal-distance potential", "scale": 0.5, "gamma": 0.99}
+    assert meta["shaping"] == {"kind": "goal-distance potential", "scale": 0.5, "gamma": 0.99, "zero_at_end": False}
+    assert meta["wrappers"]["reward"] == {"kind": "benchmark", "step_cost": 0.0, "timeout_terminal": True}
     assert meta["env_kwargs"] == {"observability": 0.3, "subject__detection_reward": 0.0}
     assert meta["config"]["subject"]["detection_reward"] == 0.0
     load_rl(out, gym.make(HALLWAY, observability=0.3))  # rewards differ, the observation does not: accepted
@@ -442,6 +453,14 @@ def test_cli_train_rl_writes_model_env_json_and_logs(
         (["--observability", "2"], "observability must be in [0, 1]"),
         (["--algo-kwargs", "[1]"], "expected a JSON object"),
         (["--shaping", "-1"], "expected a finite number >= 0"),
+        (["--reward", "shaped"], "invalid choice: 'shaped'"),
+        (["--step-cost", "-0.1"], "expected a finite number >= 0"),
+        (["--step-cost", "inf"], "expected a finite number >= 0"),
+        (["--stack", "0"], "expected a whole number >= 1"),
+        (["--stack-stride", "x"], "expected a whole number >= 1"),
+        (["--curriculum", "goal"], "invalid choice: 'goal'"),
+        (["--curriculum", "path", "--curriculum-from-s", "1.5"], "expected a number in [0, 1]"),
+        (["--curriculum", "path", "--curriculum-near", "0"], "expected a whole number >= 1"),
     ],
 )
 def test_cli_train_rl_rejects_bad_input(
@@ -511,3 +530,358 @@ def test_trial_outcomes_are_the_sweep_rows_of_the_given_seeds() -> None:
     assert summarise(rows)["n"] == 3
     with pytest.raises(RuntimeError, match=r"failed; the first: .*no-such-config"):
         trial_outcomes("no-such-config", "random", [0], observability=OBS, observe_steps=20)
+
+
+# --- the training wrappers: benchmark reward, history stack, start curriculum --------------------------
+
+V2 = "mirl/Penetrate-Hallway-v2"
+
+
+def _shortest_path_episode(env: gym.Env, seed: int) -> tuple[list[float], dict]:
+    """Rewards of an episode in which L follows the shortest path from t = 0, and the last info."""
+    from mirl_learn.paths import shortest_path_policy
+
+    pi = shortest_path_policy(env.unwrapped.model)
+    env.reset(seed=seed)
+    rewards: list[float] = []
+    while True:
+        _, r, terminated, truncated, info = env.step(int(pi[env.unwrapped.world.subject]))
+        rewards.append(float(r))
+        if terminated or truncated:
+            return rewards, info
+
+
+def test_benchmark_reward_is_what_a_trial_scores() -> None:
+    """Goal 1, detected 0, timeout 0 (the env's own reward beside it in info), step cost taken off."""
+    from mirl_learn.rl import BenchmarkReward
+
+    env = BenchmarkReward(gym.make(V2, observability=1.0))
+    outcomes: dict[str, list[float]] = {}
+    for seed in range(40):
+        rewards, info = _shortest_path_episode(env, seed)
+        outcome = "detected" if info["detected"] else "goal" if info["at_goal"] else "timeout"
+        outcomes.setdefault(outcome, rewards)
+        assert info["env_reward"] == {"goal": 1.0, "detected": -1.0}[outcome]
+        assert info["benchmark_reward"] == rewards[-1]
+        if len(outcomes) == 2:
+            break
+    assert sum(outcomes["goal"]) == 1.0
+    assert outcomes["goal"][-1] == 1.0
+    assert sum(outcomes["detected"]) == 0.0
+    # a timeout: L waits at S (STOP) until the limit
+    env = BenchmarkReward(gym.make(V2, observability=1.0, max_steps=30))
+    env.reset(seed=0)
+    total, steps = 0.0, 0
+    while True:
+        _, r, terminated, truncated, info = env.step(1)
+        total, steps = total + r, steps + 1
+        if terminated or truncated:
+            break
+    # a timeout is terminal for the learner (no bootstrapping past the limit), marked in info
+    assert (terminated, truncated, total, steps, info["env_reward"], info["timeout"]) == (
+        True,
+        False,
+        0.0,
+        30,
+        0.0,
+        True,
+    )
+    loose = BenchmarkReward(gym.make(V2, observability=1.0, max_steps=5), timeout_terminal=False)
+    loose.reset(seed=0)
+    ends = [loose.step(1)[2:4] for _ in range(5)]
+    assert ends[-1] == (False, True)
+    # a step cost: 1 - c * T on a success
+    costly = BenchmarkReward(gym.make(V2, observability=1.0), step_cost=0.01)
+    seed = next(s for s in range(40) if _shortest_path_episode(env, s)[1]["at_goal"])
+    rewards, info = _shortest_path_episode(costly, seed)
+    assert info["at_goal"]
+    assert sum(rewards) == pytest.approx(1.0 - 0.01 * len(rewards))
+    with pytest.raises(ValueError, match="step_cost must be"):
+        BenchmarkReward(gym.make(V2), step_cost=-1.0)
+
+
+def test_goal_shaping_can_zero_the_end_as_the_first_release_did() -> None:
+    """zero_at_end=True: every detection's shaped return is the same (-Phi(s0)), wherever it happens."""
+    from mirl_learn.rl import BenchmarkReward, GoalShaping
+
+    returns = {}
+    for zero in (True, False):
+        env = GoalShaping(BenchmarkReward(gym.make(V2, observability=1.0)), gamma=1.0, zero_at_end=zero)
+        got = set()
+        for seed in range(15):
+            rewards, info = _shortest_path_episode(env, seed)
+            if info["detected"]:
+                got.add(round(sum(rewards), 9))
+        returns[zero] = got
+    assert len(returns[True]) == 1  # the defect: all failures alike
+    assert len(returns[False]) > 1  # fixed: a detection nearer the goal returns more
+
+
+def test_history_buffer_and_stack_hold_the_last_observations() -> None:
+    from mirl_learn.rl import HistoryBuffer, HistoryStack
+
+    buf = HistoryBuffer(3, 2, 2)
+    v = buf.reset([1.0, -1.0])
+    assert v.tolist() == [1, -1, 0, 0, 0, 0]  # before the episode: zeros
+    for x in (2.0, 3.0, 4.0, 5.0):
+        v = buf.push([x, -x])
+    assert v.tolist() == [5, -5, 3, -3, 1, -1]  # newest first, every second step
+    assert HistoryBuffer(1, 1, 2).reset([7.0, 8.0]).tolist() == [7, 8]
+    with pytest.raises(ValueError, match="stack frames must be"):
+        HistoryBuffer(0, 1, 2)
+
+    raw = gym.make(V2, observability=1.0)
+    env = HistoryStack(gym.make(V2, observability=1.0), frames=4, stride=3)
+    assert env.observation_space.shape == (100,)
+    obs, _ = env.reset(seed=5)
+    first, _ = raw.reset(seed=5)
+    assert obs.shape == (100,)
+    assert obs.dtype == np.float32
+    assert np.array_equal(obs[:25], first)
+    assert not obs[25:].any()
+    singles = [first]
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        a = int(rng.integers(5))
+        obs, *_ = env.step(a)
+        singles.append(raw.step(a)[0])
+        if env.unwrapped.world.detected or env.unwrapped.world.at_goal:
+            break
+    n = len(singles) - 1
+    for j in range(4):
+        want = singles[n - 3 * j] if n - 3 * j >= 0 else np.zeros(25)
+        assert np.array_equal(obs[25 * j : 25 * (j + 1)], want), j
+    assert env.observation_space.contains(obs)
+
+
+def test_curriculum_starts_near_the_goal_first_then_at_s() -> None:
+    from mirl_learn.paths import goal_distance
+    from mirl_learn.rl import StartCurriculum
+
+    env = StartCurriculum(gym.make(V2, observability=1.0), from_s=0.2, ramp=0.5, near=3, max_wait=30)
+    base = env.unwrapped
+    dist = goal_distance(base.model)
+    full = int(dist[base.model.subject_start])
+    assert env.full == full == 23
+    assert env.d_max == 3
+    env.set_progress(0.25)
+    assert env.d_max == 3 + round(20 * 0.5)
+    env.set_progress(0.5)
+    assert env.d_max == full
+    env.set_progress(0.0)
+    starts, waits = [], []
+    for i in range(60):
+        _, info = env.reset(seed=i) if i == 0 else env.reset()
+        d = int(dist[base.world.subject])
+        assert info["start_distance"] == d
+        assert base.world.t == info["walked"]  # the walk is the env's own steps
+        assert not (base.world.detected)
+        assert not (base.world.at_goal)
+        if info["walked"] == 0:
+            assert base.world.subject == base.model.subject_start
+            assert d == full
+        else:
+            assert 1 <= d <= 3
+            assert full - d <= info["walked"] <= 30 + 4 * full  # a wait, then the walk
+        starts.append(info["walked"] == 0)
+        waits.append(info["walked"] - (full - d))
+    assert 0 < sum(starts) < 30  # about a fifth from S
+    assert max(waits) > 15  # the walker waited at S first
+    _, _, _, _, info = env.step(1)
+    assert "walked" in info
+    assert "start_distance" in info
+    # the same seed, the same starts
+    a = StartCurriculum(gym.make(V2, observability=1.0))
+    b = StartCurriculum(gym.make(V2, observability=1.0))
+    ra = [a.reset(seed=3)[1]["walked"]] + [a.reset()[1]["walked"] for _ in range(5)]
+    rb = [b.reset(seed=3)[1]["walked"]] + [b.reset()[1]["walked"] for _ in range(5)]
+    assert ra == rb
+    # every start at S: the benchmark's episodes
+    only_s = StartCurriculum(gym.make(V2, observability=1.0), from_s=1.0)
+    assert all(only_s.reset(seed=s)[1]["walked"] == 0 for s in range(5))
+    with pytest.raises(ValueError, match="curriculum from_s must be"):
+        StartCurriculum(gym.make(V2), from_s=1.5)
+
+
+def test_wrapper_options_are_checked() -> None:
+    from mirl_learn.rl.wrappers import check_wrapper_options
+
+    ok = ("benchmark", 0.0, 1, 1, "none", None)
+    check_wrapper_options(*ok)
+    cases = [
+        (("shaped", 0.0, 1, 1, "none", None), "reward must be one of benchmark, env"),
+        (("benchmark", -1.0, 1, 1, "none", None), "step_cost must be"),
+        (("env", 0.1, 1, 1, "none", None), "step_cost applies to the benchmark reward only"),
+        (("benchmark", 0.0, 0, 1, "none", None), "stack must be"),
+        (("benchmark", 0.0, 2, 0, "none", None), "stack_stride must be"),
+        (("benchmark", 0.0, 1, 1, "goal", None), "curriculum must be one of none, path"),
+        (("benchmark", 0.0, 1, 1, "none", {"ramp": 0.3}), "without a curriculum"),
+        (("benchmark", 0.0, 1, 1, "path", {"speed": 1}), r"unknown curriculum options \['speed'\]"),
+        (("benchmark", 0.0, 1, 1, "path", {"near": 0}), "near must be"),
+        (("benchmark", 0.0, 1, 1, "path", {"max_wait": -1}), "max_wait must be"),
+    ]
+    for args, message in cases:
+        with pytest.raises(ValueError, match=message):
+            check_wrapper_options(*args)
+
+
+@pytest.mark.expensive
+def test_wrapped_training_round_trips_through_env_json(
+    sb3: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`mirl train-rl` with the benchmark reward, a stack and the curriculum: env.json records
+    them, training.csv is the learning curve, evaluate_rl and the rl method rebuild the stack."""
+    out = tmp_path / "run"
+    argv = ["train-rl", "--algo", "ppo", "--timesteps", "512", "--observability", "1.0", "--n-envs", "2"]
+    argv += ["--out", str(out), "--quiet", "--eval-episodes", "2", "--stack", "4", "--stack-stride", "2"]
+    argv += ["--curriculum", "path", "--curriculum-ramp", "0.5", "--curriculum-from-s", "0.5"]
+    argv += ["--log-every", "128", "--algo-kwargs", '{"n_steps": 64, "batch_size": 64}']
+    code = main(argv)
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    assert "evaluation: 2 episodes" in stdout
+    meta = read_env_json(out)
+    assert meta["env_id"] == V2  # the default env
+    assert meta["wrappers"] == {
+        "reward": {"kind": "benchmark", "step_cost": 0.0, "timeout_terminal": True},
+        "shaping": None,
+        "stack": {"frames": 4, "stride": 2},
+        "curriculum": {"kind": "path", "from_s": 0.5, "ramp": 0.5, "near": 3, "max_wait": 200},
+    }
+    rows = (out / "training.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,seconds,steps_per_s,episodes,success")
+    assert len(rows) >= 3
+    # evaluation: the stack rebuilt, the env's own reward, no curriculum
+    env = make_eval_env(out)
+    assert env.observation_space.shape == (100,)
+    model = load_rl(out, gym.make(V2, observability=1.0))  # a bare env: the stacked space from env.json
+    assert model.observation_space.shape == (100,)
+    ev = evaluate_rl(out, n_episodes=3, seed=0)
+    assert ev.successes + ev.detections + ev.timeouts == 3
+    paired = evaluate_rl(out, seeds=[10, 11, 12])
+    assert paired.n_episodes == 3
+    assert paired.seeds == (10, 11, 12)
+    assert paired.as_dict() == evaluate_rl(out, seeds=[10, 11, 12]).as_dict()
+    # the rl method in a trial: the same stacked input, the same episode as the gym env
+    result = run_trial("hallway-v2", "rl", method_options={"model": str(out)}, observability=1.0, seed=2)
+    env = make_eval_env(out)
+    obs, _ = env.reset(seed=trial_seeds(2)[0])
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(int(model.predict(obs, deterministic=True)[0]))
+        steps += 1
+        if terminated or truncated:
+            break
+    outcome = "detected" if info["detected"] else "goal" if info["at_goal"] else "timeout"
+    assert (result.outcome, result.steps) == (outcome, steps)
+    # and through `mirl penetrate --method rl`
+    code = main(
+        [
+            "penetrate",
+            "--config",
+            "hallway-v2",
+            "--method",
+            "rl",
+            "--model",
+            str(out),
+            "--observability",
+            "1.0",
+            "--out",
+            str(tmp_path / "trial"),
+            "--no-gif",
+            "--json",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+
+
+def test_curriculum_options_need_a_curriculum(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["train-rl", "--timesteps", "10", "--out", str(tmp_path / "x"), "--curriculum-ramp", "0.3"])
+    assert code == 2
+    assert "need --curriculum path" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_baselines_on_paired_seeds() -> None:
+    from mirl_learn.rl import evaluate_baseline, mcnemar
+
+    seeds = list(range(20))
+    sp = evaluate_baseline("shortest-path", V2, seeds, observability=1.0)
+    # the shortest path from t = 0, as the gym loop of the rl docs plays it
+    env = gym.make(V2, observability=1.0)
+    wins = [_shortest_path_episode(env, s)[1]["at_goal"] for s in seeds]
+    assert [o == "goal" for o in sp.outcomes] == wins
+    assert sp.seeds == tuple(seeds)
+    assert sp.n_episodes == 20
+    ra = evaluate_baseline("random-actions", V2, seeds, observability=1.0)
+    rnd = evaluate_baseline("random", V2, seeds, observability=1.0, observe_steps=10, window=5)
+    assert (
+        rnd.as_dict() == evaluate_baseline("random", V2, seeds, observability=1.0, observe_steps=10, window=5).as_dict()
+    )
+    assert rnd.mean_length >= 10  # it waits its observe_steps at S first
+    test = mcnemar(sp, sp)
+    assert (test["only_a"], test["only_b"], test["p"]) == (0, 0, 1.0)
+    t2 = mcnemar(sp, ra)
+    assert t2["n"] == 20
+    assert t2["only_a"] >= t2["only_b"]
+    with pytest.raises(ValueError, match="unknown baseline"):
+        evaluate_baseline("oracle", V2, seeds, observability=1.0)
+    with pytest.raises(ValueError, match="same seeds"):
+        mcnemar(sp, evaluate_baseline("shortest-path", V2, [1, 2], observability=1.0))
+
+
+def test_demonstrations_round_trip_and_clone(sb3: None, tmp_path: Path) -> None:
+    """A planner's demonstrations hold the agent's stacked input and the planner's actions;
+    behaviour cloning fits a PPO policy to them; train_rl records the warm start."""
+    from stable_baselines3 import PPO
+
+    from mirl_learn.rl.demos import behaviour_clone, collect_demonstrations, load_demonstrations, save_demonstrations
+
+    d = collect_demonstrations("hallway-v2", "clairvoyant", [0, 1, 2], observability=1.0, frames=2, stride=3)
+    assert d["successes"] == 3  # the bound: every episode
+    n = len(d["actions"])
+    assert d["obs"].shape == (n, 50)
+    assert d["returns"].max() == pytest.approx(1.0)  # the last step of a success
+    assert (np.diff(d["episode"]) >= 0).all()
+    # the first input of each episode is the gym env's first observation, with zeros before it
+    env = gym.make(V2, observability=1.0)
+    first, _ = env.reset(seed=trial_seeds(0)[0])
+    assert np.array_equal(d["obs"][0, :25], first)
+    assert not d["obs"][0, 25:].any()
+    path = save_demonstrations(d, tmp_path / "demos.npz")
+    back = load_demonstrations(path)
+    assert np.array_equal(back["obs"], d["obs"])
+    assert np.array_equal(back["actions"], d["actions"])
+    assert back["meta"]["frames"] == 2
+    assert back["meta"]["method"] == "clairvoyant"
+    from mirl_learn.rl import HistoryStack
+
+    model = PPO("MlpPolicy", HistoryStack(env, frames=2, stride=3), n_steps=64, seed=0, device="cpu")
+    before = behaviour_clone(model, back, epochs=1, seed=0)
+    stats = behaviour_clone(model, back, epochs=200, seed=0)
+    assert stats["cross_entropy"] < before["cross_entropy"]
+    assert stats["accuracy"] > 0.85
+    with pytest.raises(ValueError, match="this agent reads 25"):
+        behaviour_clone(PPO("MlpPolicy", env, n_steps=64, device="cpu"), back, epochs=1)
+    out = train_rl(
+        V2,
+        "ppo",
+        128,
+        0,
+        1.0,
+        tmp_path / "bc",
+        progress=False,
+        stack=2,
+        stack_stride=3,
+        demonstrations=path,
+        bc_epochs=2,
+        n_steps=64,
+        batch_size=64,
+    )
+    warm = read_env_json(out)["warm_start"]
+    assert warm["pairs"] == n
+    assert warm["epochs"] == 2
+    with pytest.raises(ValueError, match="made with stack 2 stride 3"):
+        train_rl(V2, "ppo", 128, 0, 1.0, tmp_path / "x", progress=False, stack=4, demonstrations=path)
+    with pytest.raises(ValueError, match="use ppo or maskable-ppo"):
+        train_rl(V2, "dqn", 128, 0, 1.0, tmp_path / "x", progress=False, stack=2, demonstrations=path)

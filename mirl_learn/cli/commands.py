@@ -17,7 +17,7 @@ from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.cli import reports
 from mirl_learn.errors import UsageError
 from mirl_learn.paths import shortest_path_policy, walk
-from mirl_learn.seeds import evaluation_seed, record_seed
+from mirl_learn.seeds import record_seed
 
 __all__ = [
     "cmd_demo",
@@ -30,7 +30,6 @@ __all__ = [
     "cmd_sweep",
     "cmd_sweep_export",
     "cmd_sweep_import",
-    "cmd_train_rl",
 ]
 
 
@@ -232,50 +231,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     out = draw_figures(args.dir)
     print(reports.plot(out["summary"], len(out["files"]), args.dir))
-    return 0
-
-
-def cmd_train_rl(args: argparse.Namespace) -> int:
-    from mirl_learn.rl import evaluate_rl, train_rl
-
-    name = args.env.rsplit("/", 1)[-1]
-    obs = "los" if args.observability is None else f"{args.observability:g}"
-    out = Path(args.out) if args.out else Path("runs/rl") / f"{name}-{args.algo}-obs{obs}-s{args.seed}"
-    t0 = time.perf_counter()
-    train_rl(
-        args.env,
-        args.algo,
-        args.timesteps,
-        args.seed,
-        args.observability,
-        out,
-        n_envs=args.n_envs,
-        vec_env=args.vec_env,
-        progress=not args.quiet,
-        overwrite=args.overwrite,
-        shaping=args.shaping,
-        env_kwargs=args.env_kwargs,
-        **args.algo_kwargs,
-    )
-    seconds = time.perf_counter() - t0
-    ev = None
-    if args.eval_episodes:
-        seed = evaluation_seed(args.seed) if args.eval_seed is None else args.eval_seed
-        ev = evaluate_rl(out, n_episodes=args.eval_episodes, seed=seed)
-    result = {
-        "out": str(out),
-        "seconds": seconds,
-        "evaluation": None if ev is None else ev.as_dict(),
-        "algo": args.algo,
-        "env": args.env,
-        "observability": args.observability,
-        "seed": args.seed,
-        "timesteps": args.timesteps,
-        "model": str(out / "model.zip"),
-        "env_json": str(out / "env.json"),
-        "tensorboard": str(out / "tb") if (out / "tb").is_dir() else None,
-    }
-    print(reports.train_rl(result, None if ev is None else ev.summary(), as_json=args.json))
     return 0
 
 

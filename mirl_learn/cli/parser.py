@@ -19,7 +19,6 @@ from mirl_learn.cli.commands import (
     cmd_sweep,
     cmd_sweep_export,
     cmd_sweep_import,
-    cmd_train_rl,
 )
 from mirl_learn.subject import DYNAMICS, PLANNERS, SubjectSettings
 
@@ -250,10 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plot)
 
     from mirl_learn.rl.artifacts import ALGOS
+    from mirl_learn.rl.cli import add_training_options, train_rl_command
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
     p.add_argument(
-        "--env", default="mirl/Penetrate-Hallway-v0", help="Gymnasium id (default mirl/Penetrate-Hallway-v0)"
+        "--env", default="mirl/Penetrate-Hallway-v2", help="Gymnasium id (default mirl/Penetrate-Hallway-v2)"
     )
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="default ppo")
     p.add_argument("--timesteps", type=_positive, default=100_000, help="env steps to train (default 100000)")
@@ -278,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace a model already in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
-    p.set_defaults(func=cmd_train_rl)
+    add_training_options(p)
+    p.set_defaults(func=train_rl_command)
 
     p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
     world_args(p)

@@ -11,14 +11,27 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from mirl_env.world import WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.metrics import wilson
 from mirl_learn.rl.artifacts import algo_class, check_compatible, check_env_id, identity, load_model, read_env_json
+from mirl_learn.rl.wrappers import stack_of, wrap_env
 from mirl_learn.sweep import run_trials, seeded_trials
 
-__all__ = ["RLEvaluation", "evaluate_rl", "load_rl", "trial_outcomes"]
+__all__ = [
+    "BASELINES",
+    "RLEvaluation",
+    "evaluate_baseline",
+    "evaluate_rl",
+    "load_rl",
+    "make_eval_env",
+    "mcnemar",
+    "model_observation_space",
+    "outcome_of",
+    "trial_outcomes",
+]
 
 
 def load_rl(out_dir: str | Path, env: Any, *, device: str = "cpu") -> Any:
@@ -36,7 +49,29 @@ def load_rl(out_dir: str | Path, env: Any, *, device: str = "cpu") -> Any:
     if not isinstance(model, WorldModel):
         raise UsageError(f"load_rl needs one of mirl's Gymnasium envs, got {type(env).__name__}")
     check_compatible(meta, identity(model), out, "env")
-    return load_model(out, meta["algo"], env.observation_space, env.action_space, device=device)
+    return load_model(out, meta["algo"], model_observation_space(meta, base), env.action_space, device=device)
+
+
+def model_observation_space(meta: dict[str, Any], base: Any) -> spaces.Box:
+    """The observation space the model of ``meta`` (an env.json) reads in the env ``base``:
+    the env's own, or its :class:`~mirl_learn.rl.wrappers.HistoryStack` (``wrappers.stack``)."""
+    frames, _ = stack_of(meta)
+    size = int(base.observation_space.shape[0])
+    return spaces.Box(0.0, 1.0, shape=(frames * size,), dtype=np.float32)
+
+
+def make_eval_env(out_dir: str | Path, env_id: str | None = None, **env_kwargs: Any) -> gym.Env:
+    """The env a trained model is evaluated in: ``env_id`` (default: the one it was trained
+    on) with env.json's options updated by ``env_kwargs``, in ``Monitor`` and the wrappers
+    that shape what the model sees (:func:`~mirl_learn.rl.wrappers.wrap_env`, ``training=False``:
+    its stack; the env's own reward, no shaping, no curriculum)."""
+    meta = read_env_json(out_dir)
+    from stable_baselines3.common.monitor import Monitor
+
+    env_id = env_id or meta["env_id"]
+    check_env_id(env_id)
+    make_kwargs = {**meta.get("env_kwargs", {}), **env_kwargs}
+    return wrap_env(Monitor(gym.make(env_id, **make_kwargs)), meta.get("wrappers"), training=False)
 
 
 @dataclass(frozen=True)
@@ -59,6 +94,10 @@ class RLEvaluation:
     detection_ci: tuple[float, float]
     timeout_ci: tuple[float, float]
     mean_length: float
+    #: each episode's outcome, in order ("goal", "detected", "timeout")
+    outcomes: tuple[str, ...] = ()
+    #: the episode seeds of a paired evaluation (``seeds=``), else None
+    seeds: tuple[int, ...] | None = None
 
     @property
     def success_rate(self) -> float:
@@ -79,16 +118,18 @@ class RLEvaluation:
             "detection_rate": self.detection_rate,
             "timeout_rate": self.timeout_rate,
         }
-        for k in ("success_ci", "detection_ci", "timeout_ci"):
+        for k in ("success_ci", "detection_ci", "timeout_ci", "outcomes"):
             d[k] = list(d[k])
+        d["seeds"] = None if self.seeds is None else list(self.seeds)
         return d
 
     def summary(self) -> str:
         def pct(k: int, ci: tuple[float, float]) -> str:
             return f"{k / self.n_episodes:.1%} [{ci[0]:.1%}, {ci[1]:.1%}]"
 
+        which = f"seeds {self.seeds[0]}..{self.seeds[-1]}" if self.seeds else f"seed {self.seed}"
         return (
-            f"{self.n_episodes} episodes (seed {self.seed}): success {pct(self.successes, self.success_ci)}, "
+            f"{self.n_episodes} episodes ({which}): success {pct(self.successes, self.success_ci)}, "
             f"detected {pct(self.detections, self.detection_ci)}, timeout {pct(self.timeouts, self.timeout_ci)}, "
             f"mean length {self.mean_length:.1f}, mean reward {self.mean_reward:+.3f}"
         )
@@ -100,68 +141,127 @@ def evaluate_rl(
     n_episodes: int = 200,
     seed: int = 0,
     deterministic: bool = True,
+    *,
+    seeds: Sequence[int] | None = None,
     **env_kwargs: Any,
 ) -> RLEvaluation:
     """Evaluate the model in ``out_dir`` on ``n_episodes`` episodes with SB3's ``evaluate_policy``.
 
     The env is ``env_id`` (default: the one trained on) made with the options in env.json,
-    updated by ``env_kwargs``; a model of another map or observability is refused
-    (:func:`load_rl`). One env runs the episodes in turn, its first reset seeded by
-    ``seed`` and torch's generator by ``set_random_seed(seed)``, so the same call gives
-    the same numbers. maskable-ppo is evaluated with its masks (sb3-contrib's
-    ``evaluate_policy``). An episode's outcome is read from the env's last ``info``:
-    ``at_goal`` (success), ``detected``, or neither (the time limit).
+    updated by ``env_kwargs``, in the wrappers that make the model's input
+    (:func:`make_eval_env`: its history stack; the env's own reward, no curriculum); a model
+    of another map or observability is refused (:func:`load_rl`). One env runs the episodes
+    in turn, its first reset seeded by ``seed`` and torch's generator by
+    ``set_random_seed(seed)``, so the same call gives the same numbers. maskable-ppo is
+    evaluated with its masks (sb3-contrib's ``evaluate_policy``). An episode's outcome is
+    read from the env's last ``info``: ``detected``, else ``at_goal`` (success), else the
+    time limit (the trials' rule).
+
+    With ``seeds``, each episode instead starts from its own ``reset(seed=s)``, one per seed
+    (``n_episodes`` is then ``len(seeds)``, ``seed`` seeds torch only): the same seeds give
+    every agent, and :func:`evaluate_baseline`, the same episodes (L's actions do not change
+    what the patrollers draw), for a paired comparison (:func:`mcnemar`).
     """
+    if seeds is not None:
+        seeds = [int(x) for x in seeds]
+        n_episodes = len(seeds)
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise UsageError(f"n_episodes must be a whole number >= 1, got {n_episodes!r}")
     meta = read_env_json(out_dir)
     algo_class(meta["algo"])  # RLDependencyError now if the rl extra is missing
-    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     env_id = env_id or meta["env_id"]
-    check_env_id(env_id)
-    make_kwargs = {**meta.get("env_kwargs", {}), **env_kwargs}
-    env = Monitor(gym.make(env_id, **make_kwargs))
+    env = make_eval_env(out_dir, env_id, **env_kwargs)
     model = load_rl(out_dir, env)
     model_identity = identity(env.unwrapped.model)  # type: ignore[attr-defined]
-    venv = DummyVecEnv([lambda: env])
-    venv.seed(seed)
     set_random_seed(seed)
-    outcomes: list[str] = []
+    if seeds is not None:
+        masked = meta["algo"] == "maskable-ppo"
 
-    def on_step(local: dict[str, Any], _globals: dict[str, Any]) -> None:
-        if local["done"]:
-            info = local["info"]
-            outcomes.append("goal" if info.get("at_goal") else "detected" if info.get("detected") else "timeout")
+        def act(obs: Any, e: gym.Env) -> int:
+            kw = {"action_masks": e.unwrapped.action_masks().astype(bool)} if masked else {}  # type: ignore[attr-defined]
+            return int(model.predict(obs, deterministic=deterministic, **kw)[0])
 
-    evaluate: Any
-    if meta["algo"] == "maskable-ppo":
-        from sb3_contrib.common.maskable.evaluation import evaluate_policy as evaluate
+        outcomes, rewards, lengths = _seeded_episodes(env, act, seeds)
     else:
-        from stable_baselines3.common.evaluation import evaluate_policy as evaluate
-    try:
-        rewards, lengths = evaluate(
-            model,
-            venv,
-            n_eval_episodes=n_episodes,
-            deterministic=deterministic,
-            return_episode_rewards=True,
-            callback=on_step,
-            warn=False,
-        )
-    finally:
-        venv.close()
+        venv = DummyVecEnv([lambda: env])
+        venv.seed(seed)
+        outcomes = []
+
+        def on_step(local: dict[str, Any], _globals: dict[str, Any]) -> None:
+            if local["done"]:
+                outcomes.append(outcome_of(local["info"]))
+
+        evaluate: Any
+        if meta["algo"] == "maskable-ppo":
+            from sb3_contrib.common.maskable.evaluation import evaluate_policy as evaluate
+        else:
+            from stable_baselines3.common.evaluation import evaluate_policy as evaluate
+        try:
+            rewards, lengths = evaluate(
+                model,
+                venv,
+                n_eval_episodes=n_episodes,
+                deterministic=deterministic,
+                return_episode_rewards=True,
+                callback=on_step,
+                warn=False,
+            )
+        finally:
+            venv.close()
     if len(outcomes) != n_episodes:  # pragma: no cover - a change in SB3's callback protocol
         raise RuntimeError(f"counted {len(outcomes)} episode ends for {n_episodes} episodes")
+    return _evaluation(
+        str(out_dir), env_id, meta["algo"], model_identity, seed, deterministic, outcomes, rewards, lengths, seeds
+    )
+
+
+def outcome_of(info: dict[str, Any]) -> str:
+    """``"detected"``, ``"goal"`` or ``"timeout"`` from an episode's last info (detection first,
+    as :func:`mirl_env.rollout` and the env's reward count a step that is both)."""
+    return "detected" if info.get("detected") else "goal" if info.get("at_goal") else "timeout"
+
+
+def _seeded_episodes(env: gym.Env, act: Any, seeds: Sequence[int]) -> tuple[list[str], list[float], list[int]]:
+    """One episode per seed (``reset(seed=s)``) with ``act(obs, env)``: outcomes, returns, lengths."""
+    outcomes, rewards, lengths = [], [], []
+    for s in seeds:
+        obs, info = env.reset(seed=int(s))
+        total, steps = 0.0, 0
+        while True:
+            obs, r, terminated, truncated, info = env.step(act(obs, env))
+            total += float(r)
+            steps += 1
+            if terminated or truncated:
+                break
+        outcomes.append(outcome_of(info))
+        rewards.append(total)
+        lengths.append(steps)
+    return outcomes, rewards, lengths
+
+
+def _evaluation(
+    out_dir: str,
+    env_id: str,
+    algo: str,
+    ident: dict[str, Any],
+    seed: int,
+    deterministic: bool,
+    outcomes: list[str],
+    rewards: Sequence[float],
+    lengths: Sequence[int],
+    seeds: Sequence[int] | None,
+) -> RLEvaluation:
+    n = len(outcomes)
     k = {o: outcomes.count(o) for o in ("goal", "detected", "timeout")}
     return RLEvaluation(
-        out_dir=str(out_dir),
+        out_dir=out_dir,
         env_id=env_id,
-        algo=meta["algo"],
-        observability=model_identity["observability"],
-        n_episodes=n_episodes,
+        algo=algo,
+        observability=ident["observability"],
+        n_episodes=n,
         seed=seed,
         deterministic=deterministic,
         mean_reward=float(np.mean(rewards)),
@@ -169,11 +269,79 @@ def evaluate_rl(
         successes=k["goal"],
         detections=k["detected"],
         timeouts=k["timeout"],
-        success_ci=wilson(k["goal"], n_episodes),
-        detection_ci=wilson(k["detected"], n_episodes),
-        timeout_ci=wilson(k["timeout"], n_episodes),
+        success_ci=wilson(k["goal"], n),
+        detection_ci=wilson(k["detected"], n),
+        timeout_ci=wilson(k["timeout"], n),
         mean_length=float(np.mean(lengths)),
+        outcomes=tuple(outcomes),
+        seeds=None if seeds is None else tuple(int(x) for x in seeds),
     )
+
+
+#: The policies :func:`evaluate_baseline` plays: the shortest path from t = 0, uniformly
+#: random actions, and the benchmark's ``random`` method (wait ``observe_steps``, then leave
+#: at a uniformly random time within the next ``window + 1`` steps along the shortest path).
+BASELINES = ("shortest-path", "random-actions", "random")
+
+
+def evaluate_baseline(
+    name: str,
+    env_id: str,
+    seeds: Sequence[int],
+    *,
+    observability: float | None,
+    observe_steps: int = 100,
+    window: int = 40,
+    rng_seed: int = 0,
+    **env_kwargs: Any,
+) -> RLEvaluation:
+    """A scripted L of :data:`BASELINES` on one episode per seed of ``env_id`` (the episodes
+    :func:`evaluate_rl` plays with the same ``seeds``).
+
+    ``shortest-path`` follows :func:`~mirl_learn.paths.shortest_path_policy` from t = 0
+    (the rl docs' "shortest path from t = 0"); ``random-actions`` samples uniformly from a
+    generator seeded by ``rng_seed``; ``random`` waits at S for ``observe_steps`` steps and a
+    further uniform 0 .. ``window`` steps (from the same generator), then takes the shortest
+    path, as the ``random`` method of a trial does (the benchmark's lower bound: observe
+    100 steps at observability 1.0, 50 at 0.14; ``window`` is the trials' default 40).
+    """
+    from mirl_learn.paths import shortest_path_policy
+
+    if name not in BASELINES:
+        raise UsageError(f"unknown baseline {name!r}; choose one of {', '.join(BASELINES)}")
+    check_env_id(env_id)
+    env = gym.make(env_id, observability=observability, **env_kwargs)
+    base: Any = env.unwrapped
+    shortest = shortest_path_policy(base.model).tolist()
+    rng = np.random.default_rng(rng_seed)
+    go_at = [0]
+
+    def act(_obs: Any, e: gym.Env) -> int:
+        world = base.world
+        if name == "random-actions":
+            return int(rng.integers(5))
+        if world.t == 0:
+            go_at[0] = 0 if name == "shortest-path" else observe_steps + int(rng.integers(0, window + 1))
+        return 1 if world.t < go_at[0] else int(shortest[world.subject])
+
+    outcomes, rewards, lengths = _seeded_episodes(env, act, seeds)
+    return _evaluation(name, env_id, name, identity(base.model), rng_seed, True, outcomes, rewards, lengths, seeds)
+
+
+def mcnemar(a: RLEvaluation, b: RLEvaluation) -> dict[str, Any]:
+    """Exact McNemar test of two paired evaluations (the same ``seeds``): ``only_a`` episodes
+    that only ``a`` won, ``only_b`` those only ``b`` won, the two-sided p."""
+    from scipy import stats
+
+    if a.seeds is None or a.seeds != b.seeds:
+        raise UsageError("mcnemar needs two evaluations on the same seeds (evaluate_rl / evaluate_baseline seeds=)")
+    wa = [o == "goal" for o in a.outcomes]
+    wb = [o == "goal" for o in b.outcomes]
+    only_a = sum(x and not y for x, y in zip(wa, wb, strict=True))
+    only_b = sum(y and not x for x, y in zip(wa, wb, strict=True))
+    n = only_a + only_b
+    p = 1.0 if n == 0 else float(stats.binomtest(only_a, n, 0.5).pvalue)
+    return {"n": len(wa), "only_a": only_a, "only_b": only_b, "p": p}
 
 
 def trial_outcomes(

@@ -10,6 +10,7 @@ cross-platform promise).
 
 from __future__ import annotations
 
+import functools
 import inspect
 import json
 import math
@@ -22,7 +23,6 @@ import numpy as np
 
 from mirl_env.files import atomic_open
 from mirl_learn.errors import UsageError
-from mirl_learn.paths import goal_distance
 from mirl_learn.rl.artifacts import (
     ALGOS,
     ENV_JSON,
@@ -35,46 +35,29 @@ from mirl_learn.rl.artifacts import (
     require,
     versions,
 )
+from mirl_learn.rl.wrappers import GoalShaping, check_wrapper_options, wrap_env, wrapper_record
 
-__all__ = ["GoalShaping", "train_rl"]
+__all__ = ["TRAINING_CSV", "GoalShaping", "train_rl"]
+
+#: The learning curve a run writes beside its model (:class:`_TrainingLog`).
+TRAINING_CSV = "training.csv"
+_CSV_FIELDS = (
+    "steps",
+    "seconds",
+    "steps_per_s",
+    "episodes",
+    "success",
+    "detected",
+    "timeout",
+    "from_s_episodes",
+    "from_s_success",
+    "from_s_detected",
+    "from_s_mean_steps",
+    "d_max",
+)
 
 #: Arguments of the algorithm that :func:`train_rl` sets itself.
 _SET_HERE = ("policy", "env", "seed", "verbose", "tensorboard_log")
-
-
-class GoalShaping(gym.Wrapper):
-    """Potential-based shaping toward the goal (Ng, Harada & Russell 1999), for training only.
-
-    ``r' = r + gamma * Phi(s') - Phi(s)`` with ``Phi(s) = -scale * d(s) / d_max``, where
-    ``d`` is L's noiseless shortest-path distance to a goal from its pose (what L knows:
-    its own pose and the map) and ``Phi = 0`` at the end of an episode. With ``gamma`` the
-    algorithm's discount the optimal policies are those of the unshaped env; the shaping
-    only gives the agent a gradient before its first success. Wrap it outside ``Monitor``
-    so that logged returns stay unshaped (``train_rl`` does).
-    """
-
-    def __init__(self, env: gym.Env, scale: float = 1.0, gamma: float = 0.99):
-        super().__init__(env)
-        dist = goal_distance(env.unwrapped.model)  # type: ignore[attr-defined]
-        d_max = float(dist[np.isfinite(dist)].max()) or 1.0
-        self._phi = np.where(np.isfinite(dist), -scale * dist / d_max, -scale).tolist()
-        self.gamma = gamma
-        self._last = 0.0
-
-    def _potential(self) -> float:
-        return float(self._phi[self.env.unwrapped.world.subject])  # type: ignore[attr-defined]
-
-    def reset(self, **kwargs: Any) -> Any:
-        out = self.env.reset(**kwargs)
-        self._last = self._potential()
-        return out
-
-    def step(self, action: Any) -> Any:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        phi = 0.0 if terminated else self._potential()
-        shaped = float(reward) + self.gamma * phi - self._last
-        self._last = phi
-        return obs, shaped, terminated, truncated, info
 
 
 def _importable(env_id: str) -> str:
@@ -105,6 +88,95 @@ def _progress_callback(total: int) -> Any:
     return TqdmProgress()
 
 
+def _training_log(total: int, path: Path, every: int, curriculum: bool) -> Any:
+    """A callback that writes the learning curve to ``path`` (CSV, one row every ``every`` steps)
+    and TensorBoard (``mirl/*``), and moves the curriculum on (``set_progress``) at every rollout.
+
+    Each row counts the episodes that ended since the last row: success (a goal reached
+    undetected), detected, timeout; the same for the episodes the agent played from S
+    (``walked == 0``, the benchmark's episodes; all of them without a curriculum) with their
+    mean length; and the curriculum's farthest start then (``d_max``, steps to a goal).
+    Actions are the policy's samples (training), not its deterministic choice.
+    """
+    import csv
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TrainingLog(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+            self.fh = path.open("w", newline="", encoding="utf-8")
+            self.writer = csv.DictWriter(self.fh, fieldnames=list(_CSV_FIELDS))
+            self.writer.writeheader()
+            self.last_steps, self.last_t = 0, self.t0
+            self.d_max = 0
+            self._zero()
+            self._progress()
+
+        def _zero(self) -> None:
+            self.n = dict.fromkeys(("episodes", "goal", "detected", "timeout", "s", "s_goal", "s_detected", "s_len"), 0)
+
+        def _progress(self) -> None:
+            if curriculum:
+                p = self.num_timesteps / total
+                self.training_env.env_method("set_progress", p)
+                self.d_max = int(self.training_env.get_attr("d_max", [0])[0])
+
+        def _on_rollout_start(self) -> None:
+            self._progress()
+
+        def _on_step(self) -> bool:
+            dones = self.locals["dones"]
+            if dones.any():
+                infos = self.locals["infos"]
+                for i in np.flatnonzero(dones):
+                    info = infos[i]
+                    outcome = "detected" if info.get("detected") else "goal" if info.get("at_goal") else "timeout"
+                    n = self.n
+                    n["episodes"] += 1
+                    n[outcome] += 1
+                    if info.get("walked", 0) == 0:
+                        n["s"] += 1
+                        n["s_goal"] += outcome == "goal"
+                        n["s_detected"] += outcome == "detected"
+                        n["s_len"] += int(info.get("t", 0))
+            if self.num_timesteps - self.last_steps >= every:
+                self._row()
+            return True
+
+        def _row(self) -> None:
+            now = time.perf_counter()
+            n = self.n
+            eps, s = max(n["episodes"], 1), max(n["s"], 1)
+            row = {
+                "steps": self.num_timesteps,
+                "seconds": round(now - self.t0, 1),
+                "steps_per_s": round((self.num_timesteps - self.last_steps) / max(now - self.last_t, 1e-9), 1),
+                "episodes": n["episodes"],
+                "success": round(n["goal"] / eps, 4),
+                "detected": round(n["detected"] / eps, 4),
+                "timeout": round(n["timeout"] / eps, 4),
+                "from_s_episodes": n["s"],
+                "from_s_success": round(n["s_goal"] / s, 4),
+                "from_s_detected": round(n["s_detected"] / s, 4),
+                "from_s_mean_steps": round(n["s_len"] / s, 1),
+                "d_max": self.d_max,
+            }
+            self.writer.writerow(row)
+            self.fh.flush()
+            for k in ("success", "from_s_success", "from_s_detected", "d_max", "steps_per_s"):
+                self.logger.record(f"mirl/{k}", row[k])
+            self.last_steps, self.last_t = self.num_timesteps, now
+            self._zero()
+
+        def _on_training_end(self) -> None:
+            if self.n["episodes"]:
+                self._row()
+            self.fh.close()
+
+    return TrainingLog()
+
+
 def _check_algo_kwargs(cls: Any, algo: str, kwargs: dict[str, Any]) -> None:
     """UsageError on an option the algorithm does not take (or one :func:`train_rl` sets)."""
     params = inspect.signature(cls.__init__).parameters
@@ -132,6 +204,16 @@ def train_rl(
     vec_env: str = "dummy",
     env_kwargs: dict[str, Any] | None = None,
     shaping: float = 0.0,
+    reward: str = "benchmark",
+    step_cost: float = 0.0,
+    stack: int = 1,
+    stack_stride: int = 1,
+    curriculum: str = "none",
+    curriculum_options: dict[str, Any] | None = None,
+    log_every: int | None = None,
+    demonstrations: str | Path | None = None,
+    bc_epochs: int = 20,
+    bc_value_weight: float = 0.0,
     overwrite: bool = False,
     **kwargs: Any,
 ) -> Path:
@@ -150,8 +232,27 @@ def train_rl(
             the ``if __name__ == "__main__":`` guard, as with any multiprocessing start).
         progress: show a tqdm progress bar.
         env_kwargs: further ``gym.make`` options (e.g. ``max_steps``), recorded in env.json.
-        shaping: scale of :class:`GoalShaping` during training (0, the default: none; the
-            env's own sparse reward). Evaluation always uses the unshaped env.
+        shaping: scale of :class:`GoalShaping` during training (0, the default: none). Its
+            potential is kept at the end of an episode (the fix of the first release's rule,
+            which zeroed it; see the class). Evaluation always uses the unshaped env.
+        reward: ``"benchmark"`` (the default): :class:`~mirl_learn.rl.wrappers.BenchmarkReward`,
+            1 on reaching a goal undetected, 0 for a detection or a timeout, what a trial
+            scores; ``"env"``: the env's own (+1 goal, ``subject.detection_reward``, 0).
+        step_cost: taken off every step of the benchmark reward (default 0).
+        stack: observations in the agent's input (:class:`~mirl_learn.rl.wrappers.HistoryStack`;
+            1, the default: the observation alone); stack_stride: steps between them.
+        curriculum: ``"none"`` or ``"path"``: :class:`~mirl_learn.rl.wrappers.StartCurriculum`
+            (L walked toward the goal first, the agent taking over near it, then farther
+            back, back to S), with ``curriculum_options`` ``from_s`` (0.25), ``ramp`` (0.5)
+            and ``near`` (3).
+        log_every: steps between two rows of the learning curve ``training.csv`` (default:
+            ``timesteps / 100``, at least 2048).
+        demonstrations: a demonstration file (:mod:`mirl_learn.rl.demos`, made with the
+            same stack) to behaviour-clone for ``bc_epochs`` epochs before training
+            (ppo and maskable-ppo only): the warm start. ``bc_value_weight`` (default 0)
+            also fits the value to the demonstrations' returns; with demonstrations of
+            successes only (the planners') that value is the demonstrator's, too high for
+            the clone, so by default PPO's critic learns from its own rollouts.
         overwrite: replace a model already in ``out_dir`` (else FileExistsError).
         **kwargs: passed to the algorithm (``learning_rate=``, ``n_steps=``, ...).
 
@@ -170,6 +271,24 @@ def train_rl(
         raise UsageError(f"shaping must be a number >= 0, got {shaping!r}")
     if vec_env not in ("dummy", "subproc"):
         raise UsageError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+    check_wrapper_options(reward, step_cost, stack, stack_stride, curriculum, curriculum_options)
+    if log_every is not None and (isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1):
+        raise UsageError(f"log_every must be a whole number >= 1, got {log_every!r}")
+    every = log_every or max(2048, int(timesteps) // 100)
+    demos = None
+    if demonstrations is not None:
+        from mirl_learn.rl.demos import load_demonstrations
+
+        if algo == "dqn":
+            raise UsageError("demonstrations warm-start an actor-critic: use ppo or maskable-ppo")
+        if isinstance(bc_epochs, bool) or not isinstance(bc_epochs, int) or bc_epochs < 1:
+            raise UsageError(f"bc_epochs must be a whole number >= 1, got {bc_epochs!r}")
+        demos = load_demonstrations(demonstrations)
+        made = (demos["meta"].get("frames"), demos["meta"].get("stride"))
+        if made != (stack, stack_stride if stack > 1 else made[1]):
+            raise UsageError(
+                f"{demonstrations} was made with stack {made[0]} stride {made[1]}; this run stacks {stack} stride {stack_stride}"
+            )
     check_env_id(env_id)
     out = Path(out_dir)
     if (out / MODEL_ZIP).exists() and not overwrite:
@@ -205,14 +324,23 @@ def train_rl(
 
     utils.set_random_seed(seed)
     gamma = float(kwargs.get("gamma", 0.99))  # PPO's and DQN's default discount
+    record = wrapper_record(
+        reward=reward,
+        step_cost=step_cost,
+        shaping=shaping,
+        gamma=gamma,
+        stack=stack,
+        stack_stride=stack_stride,
+        curriculum=curriculum,
+        curriculum_options=curriculum_options,
+    )
     venv = env_util.make_vec_env(
         _importable(env_id) if vec_env == "subproc" else env_id,
         n_envs=n_envs,
         seed=seed,
         env_kwargs=make_kwargs,
         vec_env_cls=vec.SubprocVecEnv if vec_env == "subproc" else vec.DummyVecEnv,
-        wrapper_class=GoalShaping if shaping > 0 else None,
-        wrapper_kwargs={"scale": float(shaping), "gamma": gamma} if shaping > 0 else None,
+        wrapper_class=functools.partial(wrap_env, record=record, training=True),
     )
     user_kwargs = dict(kwargs)  # the caller's options (for the message when the algorithm refuses them)
     if algo == "dqn":
@@ -231,11 +359,25 @@ def train_rl(
                 f"--algo-kwargs {json.dumps(user_kwargs)}: {algo} refused them ({type(exc).__name__}: {first[:300]})"
             ) from None
         out.mkdir(parents=True, exist_ok=True)
-        model.learn(
-            total_timesteps=int(timesteps),
-            callback=_progress_callback(int(timesteps)) if progress else None,
-            tb_log_name=algo,
-        )
+        warm_start = None
+        if demos is not None:
+            from mirl_learn.rl.demos import behaviour_clone
+
+            t_bc = time.perf_counter()
+            stats = behaviour_clone(model, demos, epochs=bc_epochs, value_weight=bc_value_weight, seed=int(seed))
+            warm_start = {
+                "demonstrations": str(demonstrations),
+                "made_with": demos["meta"],
+                "pairs": len(demos["actions"]),
+                "epochs": bc_epochs,
+                "value_weight": bc_value_weight,
+                **{k: round(v, 4) for k, v in stats.items()},
+                "seconds": round(time.perf_counter() - t_bc, 2),
+            }
+        callbacks = [_training_log(int(timesteps), out / TRAINING_CSV, every, curriculum != "none")]
+        if progress:
+            callbacks.append(_progress_callback(int(timesteps)))
+        model.learn(total_timesteps=int(timesteps), callback=callbacks, tb_log_name=algo)
         with atomic_open(out / MODEL_ZIP) as fh:
             model.save(fh)
     finally:
@@ -254,7 +396,10 @@ def train_rl(
         "seed": int(seed),
         "n_envs": n_envs,
         "vec_env": vec_env,
-        "shaping": {"kind": "goal-distance potential", "scale": float(shaping), "gamma": gamma} if shaping else None,
+        "shaping": record["shaping"],
+        "wrappers": record,
+        "training_csv": TRAINING_CSV,
+        "warm_start": warm_start,
         "tensorboard": None if tb is None else TB_DIR,
         "train_seconds": round(seconds, 2),
         "versions": versions(),
