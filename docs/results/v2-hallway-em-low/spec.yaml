@@ -1,0 +1,11 @@
+# mIRL-EM (issue 12, item 4) on the episodes of v2-hallway-low and v2-hallway-learners-low
+# (same root seed, config and point), so that the bound, known-policy and the other
+# learners there pair with these rows. The reacting subject.
+name: v2-hallway-em-low
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config: [hallway-v2]
+  method: [mirl-em]
+  observability: [0.14]
+  observe_steps: [50]
