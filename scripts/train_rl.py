@@ -20,7 +20,7 @@
         --episodes 200 --stack 8 --stack-stride 4 --out runs/rl-demos/known-policy-1.0.npz
         a demonstration file (mirl_learn.rl.demos) for `train-rl --demonstrations`: trials
         0..N-1 of the method from t = 0, its successes kept
-    scripts/train_rl.py curve runs/rl-a runs/rl-b --out runs/rl-curves.png
+    scripts/train_rl.py curve runs/rl-a runs/rl-b --out runs/rl-curves.png [runs/rl-curves.svg] [--line bound=1.0]
         the learning curves of training.csv: success of all training episodes, of those
         played from S (the benchmark's start), and the curriculum's farthest start
 """
@@ -167,29 +167,58 @@ def curve(argv: list[str]) -> int:
     import matplotlib.pyplot as plt
 
     p = argparse.ArgumentParser(prog="train_rl.py curve")
-    p.add_argument("dirs", nargs="+", help="train-rl directories with a training.csv")
-    p.add_argument("--out", required=True, help="a PNG")
+    p.add_argument("dirs", nargs="+", help="train-rl directories with a training.csv, or training CSV files")
+    p.add_argument("--out", required=True, nargs="+", help="image files (.png, .svg, ...)")
+    p.add_argument(
+        "--line",
+        action="append",
+        default=[],
+        metavar="LABEL=VALUE",
+        help="a horizontal reference line (e.g. 'bound=1.0', 'mIRL-EM=0.905'); repeatable",
+    )
+    p.add_argument("--all-starts", action="store_true", help="also draw the success of every training episode")
     args = p.parse_args(argv)
+    lines = []
+    for item in args.line:
+        label, sep, value = item.rpartition("=")
+        try:
+            lines.append((label, float(value)))
+        except ValueError:
+            p.error(f"--line takes LABEL=VALUE, got {item!r}")
+        if not sep or not label:
+            p.error(f"--line takes LABEL=VALUE, got {item!r}")
     fig, (ax, ax_d) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, height_ratios=[3, 1])
     for d in args.dirs:
-        with (Path(d) / "training.csv").open(encoding="utf-8") as f:
+        path = Path(d) / "training.csv" if Path(d).is_dir() else Path(d)
+        if not path.is_file():
+            p.error(f"{d}: no training.csv there")
+        with path.open(encoding="utf-8") as f:
             rows = list(csv.DictReader(f))
         if len(rows) > 1 and int(rows[-1]["steps"]) - int(rows[-2]["steps"]) < 0.5 * (
             int(rows[-2]["steps"]) - int(rows[0]["steps"])
         ) / max(len(rows) - 2, 1):
             rows = rows[:-1]  # the closing row of a few episodes only
         steps = [int(r["steps"]) / 1e6 for r in rows]
-        (line,) = ax.plot(steps, [float(r["from_s_success"]) for r in rows], label=f"{Path(d).name}: from S")
-        ax.plot(steps, [float(r["success"]) for r in rows], ls=":", color=line.get_color(), label="all starts")
+        name = Path(d).name if Path(d).is_dir() else path.stem
+        (line,) = ax.plot(steps, [float(r["from_s_success"]) for r in rows], label=f"{name}: from S")
+        if args.all_starts:
+            ax.plot(steps, [float(r["success"]) for r in rows], ls=":", color=line.get_color(), label="all starts")
         ax_d.plot(steps, [int(r["d_max"]) for r in rows], color=line.get_color())
+    for k, (label, value) in enumerate(lines):
+        ax.axhline(value, color=f"C{7 + k % 3}", ls="--", lw=1)
+        ax.annotate(
+            label, (0, value), xycoords=("axes fraction", "data"), xytext=(3, 2), textcoords="offset points", fontsize=7
+        )
+    ax.set_ylim(0, 1.05)
     ax.set_ylabel("training success (sampled actions)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     ax_d.set_ylabel("d_max")
     ax_d.set_xlabel("env steps (millions)")
     fig.tight_layout()
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
+    for out in args.out:
+        fig.savefig(out, dpi=120)
+        print(f"wrote {out}")
     return 0
 
 

@@ -6,6 +6,7 @@ that need stable-baselines3 skip without it (the optional ``rl`` extra)."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -885,3 +886,41 @@ def test_demonstrations_round_trip_and_clone(sb3: None, tmp_path: Path) -> None:
         train_rl(V2, "ppo", 128, 0, 1.0, tmp_path / "x", progress=False, stack=4, demonstrations=path)
     with pytest.raises(ValueError, match="use ppo or maskable-ppo"):
         train_rl(V2, "dqn", 128, 0, 1.0, tmp_path / "x", progress=False, stack=2, demonstrations=path)
+
+
+def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path) -> None:
+    """``scripts/train_rl.py curve``: a training CSV (or a train-rl directory) to PNG and SVG,
+    with labelled reference lines; a malformed ``--line`` is a usage error, not a traceback."""
+    import subprocess
+
+    csv_path = tmp_path / "training.csv"
+    header = "steps,seconds,steps_per_s,episodes,success,detected,timeout,from_s_episodes,from_s_success,from_s_detected,from_s_mean_steps,d_max"
+    rows = [f"{k * 50000},{k},1000,10,0.5,0.3,0.2,5,{0.1 * k},0.4,100,{3 + k}" for k in range(1, 5)]
+    csv_path.write_text("\n".join([header, *rows]) + "\n")
+    script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
+    outs = [tmp_path / "c.png", tmp_path / "c.svg"]
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "curve",
+            str(csv_path),
+            "--out",
+            *map(str, outs),
+            "--line",
+            "mIRL-EM 0.905=0.905",
+        ],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    assert done.returncode == 0, done.stderr
+    assert all(p.stat().st_size > 0 for p in outs)
+    assert "mIRL-EM 0.905" in outs[1].read_text()
+    bad = subprocess.run(
+        [sys.executable, str(script), "curve", str(csv_path), "--out", str(outs[0]), "--line", "no-value"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2
+    assert "--line takes LABEL=VALUE" in bad.stderr
