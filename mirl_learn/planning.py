@@ -190,19 +190,8 @@ class PlanningPolicy(SubjectPolicy):
         the end, and ``begin`` is the rollouts' first time. They step by L's model of the
         patrollers (:attr:`patrol_model`)."""
         model, t = self.patrol_model, view.t
-        starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
-        begin = min([st[1] for st in starts if st is not None], default=t)
-        tracker = Tracker(
-            model,
-            learned.policies,
-            n_particles=self.settings.n_rollouts,
-            rng=self.rng,
-            starts=starts,
-            t0=begin,
-            equilibria=learned.equilibria or None,
-            equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
-            interactions=learned.interactions,
-        )
+        tracker = Tracker.from_sightings(model, learned, obs, n_particles=self.settings.n_rollouts, rng=self.rng, now=t)
+        begin = tracker.t
         rollouts = tracker.run(
             t - begin + steps_ahead,
             watched_cells=model.visible_patroller_cells(view.observability),

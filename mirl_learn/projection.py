@@ -18,12 +18,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from mirl_env.batch import BatchPatrol
 from mirl_env.world import WorldModel
+
+if TYPE_CHECKING:
+    from mirl_learn.learned import Learned
+    from mirl_learn.observations import Observations
 
 __all__ = ["Rollouts", "Tracker", "occupancy", "simulate", "visit_counts"]
 
@@ -153,6 +158,35 @@ class Tracker:
             )
         self._pi_flat = pi.ravel()
         self._offsets = np.arange(pi.shape[0])[None, :] * pi.shape[1]
+
+    @classmethod
+    def from_sightings(
+        cls,
+        model: WorldModel,
+        learned: Learned,
+        obs: Observations,
+        *,
+        n_particles: int,
+        rng: np.random.Generator,
+        now: int,
+    ) -> Tracker:
+        """L's filter of the patrollers under a learned model, as the planner sets it up:
+        each patroller from its last sighting in ``obs`` (uniform if never seen), the learned
+        equilibria overlaid, starting at the earliest last sighting (``now`` if none); run it
+        with ``condition_until=now`` to condition it on what L did not see until now."""
+        starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
+        begin = min([st[1] for st in starts if st is not None], default=now)
+        return cls(
+            model,
+            learned.policies,
+            n_particles=n_particles,
+            rng=rng,
+            starts=starts,
+            t0=begin,
+            equilibria=learned.equilibria or None,
+            equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
+            interactions=learned.interactions,
+        )
 
     def _activate(self, n: int) -> None:
         s = self._starts[n]

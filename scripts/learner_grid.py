@@ -224,22 +224,10 @@ def prediction(
     """``pred[k]`` for k in :data:`HORIZONS`: the probability L's forecast from the end of
     the window (t = ``obs.n_steps``) puts on each patroller's true cell k steps later,
     averaged over the patrollers; and whether the filter stayed consistent. The belief is
-    set up as the planner sets it up (:meth:`PlanningPolicy._project`)."""
+    set up as the planner sets it up (:meth:`~mirl_learn.projection.Tracker.from_sightings`)."""
     t = obs.n_steps
-    starts = [obs.last_seen(n) for n in range(obs.n_patrollers)]
-    begin = min([st[1] for st in starts if st is not None], default=t)
-    tracker = Tracker(
-        model_L,
-        learned.policies,
-        n_particles=particles,
-        rng=rng,
-        starts=starts,
-        t0=begin,
-        equilibria=learned.equilibria or None,
-        equilibrium_weights=learned.equilibrium_weights if len(learned.equilibria) else None,
-        interactions=learned.interactions,
-    )
-    tracker.run(t - begin, watched_cells=model_L.visible_patroller_cells(observability), condition_until=t)
+    tracker = Tracker.from_sightings(model_L, learned, obs, n_particles=particles, rng=rng, now=t)
+    tracker.run(t - tracker.t, watched_cells=model_L.visible_patroller_cells(observability), condition_until=t)
     forecast = tracker.forecast(max(HORIZONS))  # (B, H + 1, N) from t
     cells = model_L.patroller.cell_of(forecast)
     true_cells = model_L.patroller.cell_of(truth[t:])  # (H + 1, N)
