@@ -25,13 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import minimize
 
 from mirl_learn.features import as_pairs
 from mirl_learn.mdp import TabularMDP
-from mirl_learn.solvers import _policy_matrix, greedy_policy, soft_value_iteration, value_iteration
+from mirl_learn.solvers import greedy_policy, policy_system, soft_value_iteration, value_iteration
 
 __all__ = ["IRLResult", "maxent_irl", "soft_policy_gradient"]
 
@@ -81,9 +80,8 @@ def soft_policy_gradient(
     assert soft.Q is not None
     Q, V, pi = soft.Q, soft.V, soft.pi
     loglik = float((counts * (Q - V[:, None])).sum())
-    P = _policy_matrix(mdp, pi)
     phi_pi = np.einsum("sa,sak->sk", pi, phi)
-    Psi = spla.splu((sp.identity(S, format="csc") - gamma * P).tocsc()).solve(phi_pi)  # (S, K)
+    Psi = spla.splu(policy_system(mdp, pi, gamma)).solve(phi_pi)  # (S, K)
     psi = phi + gamma * (mdp.T @ Psi).reshape(S, A, K)  # dQ/dtheta, (S, A, K)
     n_s = counts.sum(axis=1)
     grad = np.einsum("sa,sak->k", counts, psi) - np.einsum("s,sa,sak->k", n_s, pi, psi)

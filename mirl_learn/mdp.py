@@ -123,10 +123,26 @@ class TabularMDP:
         return cache["am_t"]
 
     def with_reward(self, reward: npt.ArrayLike) -> TabularMDP:
-        """The same dynamics with another reward (the cached layouts of T are shared)."""
-        new = TabularMDP(
-            self.T, np.asarray(reward, dtype=np.float64), self.p0, self.n_actions, self.horizon, self.gamma
-        )
+        """The same dynamics with another reward (the cached layouts of T are shared).
+
+        Only the reward is checked: the rest was when this MDP was made (a learner calls
+        this at every evaluation of its objective)."""
+        S, A = self.n_states, self.n_actions
+        R = np.asarray(reward, dtype=np.float64)
+        if R.shape not in ((S,), (S, A)):
+            raise ValueError(f"reward has shape {R.shape}; expected (S,) = ({S},) or (S, A) = ({S}, {A})")
+        if not np.isfinite(R).all():
+            raise ValueError("reward has non-finite entries")
+        new = object.__new__(TabularMDP)
+        for name, value in (
+            ("T", self.T),
+            ("reward", R),
+            ("p0", self.p0),
+            ("n_actions", A),
+            ("horizon", self.horizon),
+            ("gamma", self.gamma),
+        ):
+            object.__setattr__(new, name, value)
         new.__dict__["_layouts"] = self._layouts
         return new
 

@@ -31,6 +31,7 @@ __all__ = [
     "greedy_policy",
     "policy_evaluation",
     "policy_iteration",
+    "policy_system",
     "soft_value_iteration",
     "state_action_visitation",
     "state_visitation",
@@ -115,6 +116,45 @@ def _as_stochastic(pi: npt.ArrayLike, S: int, A: int) -> FloatArray:
     if (probe < -1e-12).any() or not (np.abs(probe.sum(axis=-1) - 1.0) <= 1e-6 + 1e-5).all():
         raise ValueError("policy rows must be probability distributions over actions")
     return arr
+
+
+def policy_system(mdp: TabularMDP, pi_sa: FloatArray, gamma: float) -> sp.csc_matrix:
+    """``I - gamma P_pi``, CSC (S, S), with ``P[s, s'] = sum_a pi[s, a] T[s*A + a, s']``:
+    the matrix of every exact policy evaluation (values, visitation, MaxEnt gradients).
+
+    The same entries, to the bit, as ``(sp.identity(S) - gamma * _policy_matrix(mdp, pi)).tocsc()``
+    (each ``P`` entry summed over actions in the same order), without the sparse products
+    and conversions: the pattern (the union over actions of T's, plus the diagonal) and
+    where each entry of T lands in it are computed once per dynamics and cached with T's
+    layouts, and each call fills the values with one weighted ``bincount``. An entry of P
+    that is exactly 0 (a policy that gives an action no probability) stays in the pattern
+    as an explicit zero, where the sparse product would drop it.
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    cache = mdp._layouts
+    if "policy_system" not in cache:
+        T = mdp.T.tocoo()
+        src = T.row // A  # the state of T's row s*A + a
+        # the pattern of I - gamma P in CSC: (row s, column s') pairs, sorted by column then row
+        keys = np.concatenate([T.col.astype(np.int64) * S + src, np.arange(S, dtype=np.int64) * (S + 1)])
+        pattern, where = np.unique(keys, return_inverse=True)
+        rows, cols = pattern % S, pattern // S
+        indptr = np.searchsorted(cols, np.arange(S + 1)).astype(np.int32)
+        cache["policy_system"] = (
+            T.row.astype(np.int64),  # each T entry's (s*A + a)
+            T.data.copy(),
+            where[: T.nnz],  # where each T entry adds
+            where[T.nnz :],  # where the diagonal is
+            rows.astype(np.int32),
+            indptr,
+        )
+    t_row, t_data, dest, diag, indices, indptr = cache["policy_system"]
+    P = np.bincount(dest, weights=pi_sa.ravel()[t_row] * t_data, minlength=len(indices))
+    data = -(gamma * P)
+    data[diag] = 1.0 - gamma * P[diag]
+    M = sp.csc_matrix((S, S))
+    M.data, M.indices, M.indptr = data, indices, indptr  # canonical by construction: no checks, no copies
+    return M
 
 
 def _policy_matrix(mdp: TabularMDP, pi_sa: FloatArray) -> sp.csr_matrix:
@@ -310,7 +350,6 @@ def _soft_newton(mdp: TabularMDP, R: FloatArray, gamma: float, V: FloatArray, *,
     """Soft policy iteration from ``V`` (S,) for ``R[a, s]``: see :func:`soft_value_iteration`."""
     S, A = mdp.n_states, mdp.n_actions
     Tam = mdp.T_action_major
-    eye = sp.identity(S, format="csc")
     for _ in range(200):
         Q = R + gamma * (Tam @ V).reshape(A, S)
         V_new, pi = _softmax_backup(Q)
@@ -318,8 +357,7 @@ def _soft_newton(mdp: TabularMDP, R: FloatArray, gamma: float, V: FloatArray, *,
             return SoftVI(V_new, Q.T, pi.T)
         # sum_a pi (R - log pi) = V_new - sum_a pi (Q - R): no log of an underflowed pi
         r_pi = V_new - (pi * (Q - R)).sum(axis=0)
-        P = _policy_matrix(mdp, np.ascontiguousarray(pi.T))
-        V = np.asarray(spla.spsolve((eye - gamma * P).tocsc(), r_pi))
+        V = np.asarray(spla.spsolve(policy_system(mdp, np.ascontiguousarray(pi.T), gamma), r_pi))
     raise RuntimeError("soft policy iteration did not converge in 200 rounds")
 
 

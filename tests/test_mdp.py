@@ -81,6 +81,8 @@ def test_with_reward_keeps_dynamics():
     np.testing.assert_allclose(value_iteration(new)[1], value_iteration(fresh)[1], atol=1e-12)
     with pytest.raises(ValueError, match="reward has shape"):
         mdp.with_reward([1.0, 2.0])
+    with pytest.raises(ValueError, match="non-finite"):
+        mdp.with_reward([1.0, np.nan, 2.0])
 
 
 def test_horizon_with_gamma_one_is_valid():

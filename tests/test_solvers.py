@@ -13,6 +13,7 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 import mirl_env
+from mirl_env.world import resolve_config, world_model
 from mirl_learn import solvers
 from mirl_learn.mdp import TabularMDP, patroller_mdp
 from mirl_learn.solvers import (
@@ -802,3 +803,24 @@ def test_extreme_rewards_discounted(hallway, kind, per_state):
     assert (res.V - V_hard >= -1e-6).all()
     assert (res.V - V_hard <= np.log(A) / (1 - 0.95) + 1e-6).all()
     assert D.sum() == pytest.approx(1 / (1 - 0.95), rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_policy_system_is_the_sparse_products_to_the_bit(seed):
+    """``policy_system`` fills a cached pattern; it must give the entries of
+    ``I - gamma P_pi`` built by sparse products exactly (the learners' results depend on it)."""
+    rng = np.random.default_rng(seed)
+    hallway_v1 = world_model(resolve_config(config="hallway-v1"))
+    for mdp in (random_mdp(rng, 30, 4), patroller_mdp(hallway_v1)):
+        S, A = mdp.n_states, mdp.n_actions
+        for _ in range(3):
+            pi = rng.dirichlet(np.ones(A), size=S)
+            want = (sp.identity(S, format="csc") - 0.95 * solvers._policy_matrix(mdp, pi)).tocsc()
+            want.sort_indices()
+            got = solvers.policy_system(mdp, pi, 0.95)
+            assert got.format == "csc"
+            np.testing.assert_array_equal(got.indptr, want.indptr)
+            np.testing.assert_array_equal(got.indices, want.indices)
+            np.testing.assert_array_equal(got.data, want.data)
+        V = sp.linalg.spsolve(got, np.ones(S))
+        np.testing.assert_allclose(V, 1 / 0.05, rtol=1e-9)  # rows of P sum to one: V = 1 / (1 - gamma)
