@@ -209,20 +209,11 @@ class PlanningPolicy(SubjectPolicy):
         on_start = self.routes.at_start(view.pose)
         self.left_start |= not on_start
         refit = self.learned_at is None or (not self.left_start and t - self.learned_at >= s.relearn_every)
+        learn_before = self.learn_seconds
         t0 = time.perf_counter()
-        if self.tracker is None or refit:
-            learned, obs = self._refit(view)
-            t0 = time.perf_counter()
-            self.tracker, _, _ = self._project(view, learned, obs, 0)
-        else:
-            tracker = self.tracker
-            if tracker.t != t - 1:
-                raise RuntimeError(f"the react planner must act at every step: its filter is at {tracker.t}, now {t}")
-            tracker.step()
-            tracker.observe(model.visible_patroller_cells(view.observability, view.pose), view.sightings[:, t])
-        if not self.tracker.consistent and not any(n.startswith("filter") for n in self.notes):
-            self.notes.append(f"filter: no particle agreed with L's sightings at t={self.tracker.t}; kept them")
-        forecast = self.tracker.forecast(self.routes.horizon(view.pose, s.window))
+        tracker = self.track(view, refit=refit)
+        t0 += self.learn_seconds - learn_before  # the fit's time is learning, not planning
+        forecast = tracker.forecast(self.routes.horizon(view.pose, s.window))
         d = decide(
             model,
             forecast,
@@ -243,6 +234,27 @@ class PlanningPolicy(SubjectPolicy):
             self.go_value = 2.0 * d.chosen.p_success - 1.0
         self.plan_seconds += time.perf_counter() - t0
         return d.action
+
+    def track(self, view: SubjectView, *, refit: bool = False) -> Tracker:
+        """L's filter of the patrollers at ``view.t``: on the first call (or with ``refit``)
+        fitted (:meth:`learn`) and projected from the last sightings, conditioned on what L
+        did not see until now; on every later call stepped once by L's model and conditioned
+        on this step's sightings. It must be called at every step from then on (RuntimeError
+        otherwise). The reacting planner forecasts from it; so does the RL agent's projected
+        watch (:mod:`mirl_learn.rl.watch`)."""
+        model, t = self.model, view.t
+        if self.tracker is None or refit:
+            learned, obs = self._refit(view)
+            self.tracker, _, _ = self._project(view, learned, obs, 0)
+        else:
+            tracker = self.tracker
+            if tracker.t != t - 1:
+                raise RuntimeError(f"L's filter must follow every step: it is at t={tracker.t}, now t={t}")
+            tracker.step()
+            tracker.observe(model.visible_patroller_cells(view.observability, view.pose), view.sightings[:, t])
+        if not self.tracker.consistent and not any(n.startswith("filter") for n in self.notes):
+            self.notes.append(f"filter: no particle agreed with L's sightings at t={self.tracker.t}; kept them")
+        return self.tracker
 
     def _decide(self, view: SubjectView) -> None:
         model, s = self.model, self.settings

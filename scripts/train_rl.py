@@ -19,7 +19,9 @@
     scripts/train_rl.py demos --config hallway-v2 --method known-policy --observability 1.0 \
         --episodes 200 --stack 8 --stack-stride 4 --out runs/rl-demos/known-policy-1.0.npz
         a demonstration file (mirl_learn.rl.demos) for `train-rl --demonstrations`: trials
-        0..N-1 of the method from t = 0, its successes kept
+        0..N-1 of the method from t = 0, its successes kept; with --watch LEARNER (and
+        --watch-pool, --watch-pool-seed, the --watch-* options of train-rl) the inputs hold
+        the hybrid agent's projected watch, from a pool of the learner's fits
     scripts/train_rl.py curve runs/rl-a runs/rl-b --out runs/rl-curves.png [runs/rl-curves.svg] [--line bound=1.0]
         the learning curves of training.csv: success of all training episodes, of those
         played from S (the benchmark's start), and the curriculum's farthest start
@@ -33,6 +35,7 @@ import json
 import sys
 from pathlib import Path
 
+from mirl_env.files import atomic_open
 from mirl_learn.cli import main as mirl_main
 from mirl_learn.rl import (
     BASELINES,
@@ -108,6 +111,7 @@ def paired(argv: list[str]) -> int:
         default=100,
         help="the random baseline's observation (benchmark: 100 at 1.0, 50 at 0.14)",
     )
+    p.add_argument("--between-models", action="store_true", help="also test every model against every other (McNemar)")
     p.add_argument("--out", default=None, help="write the JSON here too")
     args = p.parse_args(argv)
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
@@ -147,6 +151,15 @@ def paired(argv: list[str]) -> int:
             t = mcnemar(ev, bev)
             tests.append({"model": d, "baseline": b, **t})
             print(f"{d} vs {b}: only model {t['only_a']}, only {b} {t['only_b']}, McNemar p = {t['p']:.3g}")
+    if args.between_models:
+        names = list(models)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                t = mcnemar(models[a], models[b])
+                tests.append({"model": a, "baseline": b, **t})
+                print(
+                    f"{a} vs {b}: only the first {t['only_a']}, only the second {t['only_b']}, McNemar p = {t['p']:.3g}"
+                )
     result = {
         "seeds": [seeds[0], seeds[-1]],
         "env_id": meta["env_id"],
@@ -156,7 +169,8 @@ def paired(argv: list[str]) -> int:
         "tests": tests,
     }
     if args.out:
-        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        with atomic_open(Path(args.out)) as fh:
+            fh.write((json.dumps(result, indent=2) + "\n").encode("utf-8"))
     return 0
 
 
@@ -225,7 +239,9 @@ def curve(argv: list[str]) -> int:
 def demos(argv: list[str]) -> int:
     import time
 
+    from mirl_learn.rl.cli import add_watch_options, watch_options
     from mirl_learn.rl.demos import collect_demonstrations, save_demonstrations
+    from mirl_learn.rl.watch import check_watch, fit_pool
 
     p = argparse.ArgumentParser(prog="train_rl.py demos")
     p.add_argument("--config", default="hallway-v2")
@@ -237,9 +253,24 @@ def demos(argv: list[str]) -> int:
     p.add_argument("--stack-stride", type=int, default=1)
     p.add_argument("--observe-steps", type=int, default=0)
     p.add_argument("--gamma", type=float, default=0.995)
+    add_watch_options(p)
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     t0 = time.perf_counter()
+    watch = watch_options(args)
+    pool = None
+    if watch is not None:
+        full = check_watch(watch)
+        first, size = args.watch_pool_seed, args.watch_pool
+        pool = fit_pool(
+            args.config,
+            full["learner"],
+            range(first, first + size),
+            observability=args.observability,
+            steps=full["fit_at"],
+            progress=True,
+        )
+        watch = watch | {"pool": {"size": size, "first_seed": first}}
     d = collect_demonstrations(
         args.config,
         args.method,
@@ -249,6 +280,8 @@ def demos(argv: list[str]) -> int:
         stride=args.stack_stride,
         observe_steps=args.observe_steps,
         gamma=args.gamma,
+        watch=watch,
+        pool=pool,
     )
     out = save_demonstrations(d, args.out)
     print(

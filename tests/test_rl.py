@@ -748,6 +748,7 @@ def test_wrapped_training_round_trips_through_env_json(
         "shaping": None,
         "stack": {"frames": 4, "stride": 2},
         "curriculum": {"kind": "path", "from_s": 0.5, "ramp": 0.5, "near": 3, "max_wait": 200},
+        "watch": None,
     }
     rows = (out / "training.csv").read_text().splitlines()
     assert rows[0].startswith("steps,seconds,steps_per_s,episodes,success")

@@ -1,6 +1,6 @@
 """``mirl train-rl``'s training options (reward, stack, curriculum) and the command itself.
 
-:func:`add_training_options` adds the options to the ``train-rl`` parser (each bad value is a
+:func:`add_training_options` adds the options (with the hybrid agent's, :func:`add_watch_options`) to the ``train-rl`` parser (each bad value is a
 usage message and exit code 2 before any work); :func:`train_rl_command` runs the command:
 :func:`~mirl_learn.rl.train.train_rl` with every option, then the closing evaluation
 (:func:`~mirl_learn.rl.evaluate.evaluate_rl`, which rebuilds the wrappers from env.json).
@@ -15,7 +15,7 @@ from typing import Any
 
 from mirl_learn.rl.wrappers import CURRICULA, REWARDS
 
-__all__ = ["add_training_options", "train_rl_command"]
+__all__ = ["add_training_options", "add_watch_options", "train_rl_command", "watch_options"]
 
 
 def _fraction(text: str) -> float:
@@ -91,6 +91,48 @@ def add_training_options(p: argparse.ArgumentParser) -> None:
         "--demonstrations", default=None, help="a demonstration .npz (scripts/train_rl.py demos) to clone first"
     )
     p.add_argument("--bc-epochs", type=_count, default=20, help="behaviour-cloning epochs (default 20)")
+    add_watch_options(p)
+
+
+def add_watch_options(p: argparse.ArgumentParser, *, pool: bool = True) -> None:
+    """The projected watch's options (the hybrid agent, :mod:`mirl_learn.rl.watch`)."""
+    p.add_argument(
+        "--watch",
+        metavar="LEARNER",
+        default=None,
+        help="the hybrid agent: append L's projected watch from LEARNER's model (e.g. mirl-em) to the input",
+    )
+    p.add_argument("--watch-fit-at", type=_whole, default=None, help="the step the learner fits at (50)")
+    p.add_argument("--watch-horizon", type=_count, default=None, help="steps of the forecast (8)")
+    p.add_argument("--watch-depth", type=_whole, default=None, help="cells of the shortest path read ahead (8)")
+    p.add_argument("--watch-particles", type=_count, default=None, help="particles of L's filter (100)")
+    if pool:
+        p.add_argument("--watch-pool", type=_count, default=64, help="fits in the training pool (64)")
+        p.add_argument("--watch-pool-seed", type=_whole, default=900_000, help="the pool's first episode seed")
+
+
+def watch_options(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The ``--watch*`` options as :func:`~mirl_learn.rl.train.train_rl`'s ``watch`` (None
+    without ``--watch``; UsageError when its sub-options come without it)."""
+    from mirl_learn.errors import UsageError
+
+    given = {
+        k: v
+        for k, v in (
+            ("fit_at", args.watch_fit_at),
+            ("horizon", args.watch_horizon),
+            ("depth", args.watch_depth),
+            ("particles", args.watch_particles),
+        )
+        if v is not None
+    }
+    if args.watch is None:
+        if given:
+            raise UsageError(
+                "--watch-fit-at, --watch-horizon, --watch-depth and --watch-particles need --watch LEARNER"
+            )
+        return None
+    return {"learner": args.watch, **given}
 
 
 def _curriculum_options(args: argparse.Namespace) -> dict[str, Any] | None:
@@ -144,6 +186,9 @@ def train_rl_command(args: argparse.Namespace) -> int:
         log_every=args.log_every,
         demonstrations=args.demonstrations,
         bc_epochs=args.bc_epochs,
+        watch=watch_options(args),
+        watch_pool=args.watch_pool,
+        watch_pool_seed=args.watch_pool_seed,
         **args.algo_kwargs,
     )
     seconds = time.perf_counter() - t0

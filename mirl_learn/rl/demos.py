@@ -14,7 +14,7 @@ noise. A demonstration file is plain ``.npz`` (no pickles): ``obs``, ``actions``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_learn.errors import UsageError
+from mirl_learn.learned import Learned
+from mirl_learn.rl.watch import ProjectedWatch
 from mirl_learn.rl.wrappers import HistoryBuffer
 from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
 
@@ -33,13 +35,15 @@ class Recorder(SubjectPolicy):
 
     name = "recorder"
 
-    def __init__(self, inner: SubjectPolicy, frames: int = 1, stride: int = 1):
+    def __init__(self, inner: SubjectPolicy, frames: int = 1, stride: int = 1, watch: ProjectedWatch | None = None):
         super().__init__()
         self.inner = inner
         self.frames, self.stride = frames, stride
+        self.watch = watch
         self.obs: list[npt.NDArray[np.float32]] = []
         self.actions: list[int] = []
         self._buffer: HistoryBuffer | None = None
+        self._rng = np.random.default_rng(0)
 
     def foresee(self, future: Any) -> None:
         self.inner.foresee(future)
@@ -47,11 +51,16 @@ class Recorder(SubjectPolicy):
     def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
         self.inner.reset(view, rng=rng, settings=settings)
         self._buffer = HistoryBuffer(self.frames, self.stride, int(view.observation.shape[0]))
+        self._rng = rng.spawn(1)[0]  # the watch's own draws; the inner method's stream is untouched
         self.obs, self.actions = [], []
 
     def act(self, view: SubjectView) -> int:
         assert self._buffer is not None
-        vec = self._buffer.reset(view.observation) if not self.obs else self._buffer.push(view.observation)
+        first = not self.obs
+        vec = self._buffer.reset(view.observation) if first else self._buffer.push(view.observation)
+        if self.watch is not None:
+            feats = self.watch.reset(view, self._rng) if first else self.watch.features(view)
+            vec = np.concatenate([vec, feats])
         action = int(self.inner.act(view))
         self.obs.append(vec)
         self.actions.append(action)
@@ -73,11 +82,16 @@ def collect_demonstrations(
     gamma: float = 0.995,
     successes_only: bool = True,
     method_options: dict[str, Any] | None = None,
+    watch: Mapping[str, Any] | None = None,
+    pool: Sequence[Learned] | None = None,
 ) -> dict[str, Any]:
     """Demonstrations of ``method`` on one trial per seed (see the module docstring).
 
     ``observe_steps`` is the trial's (0: the method decides from t = 0, as the agent does).
     With ``successes_only`` (the default) only episodes that reached the goal are kept.
+    ``watch`` (options of :mod:`mirl_learn.rl.watch`, and a description of the pool under
+    ``pool``) appends the projected watch to each input, from the models of ``pool`` (or,
+    without one, the watch's learner fitted on each episode), for a hybrid agent.
     Returns the arrays of :func:`load_demonstrations` plus ``episodes`` and ``successes``.
     """
     from mirl_learn.methods import get_method
@@ -88,8 +102,22 @@ def collect_demonstrations(
     returns: list[float] = []
     episode: list[int] = []
     successes = 0
+    from mirl_env.world import resolve_config, world_model
+    from mirl_learn.rl.watch import check_watch, watch_learner
+
+    options = None if watch is None else check_watch({k: v for k, v in watch.items() if k != "pool"})
+    overrides = {} if observability is None else {"observability": observability}
+    model = None if options is None else world_model(resolve_config(None, config, **overrides))
     for k, seed in enumerate(seeds):
-        rec = Recorder(get_method(method, **(method_options or {})), frames, stride)
+        sensor = None
+        if options is not None:
+            assert model is not None
+            sensor = ProjectedWatch(
+                model,
+                watch_learner(options["learner"], pool),
+                **{key: options[key] for key in ("fit_at", "horizon", "depth", "particles")},
+            )
+        rec = Recorder(get_method(method, **(method_options or {})), frames, stride, sensor)
         result = run_trial(config, rec, observability=observability, observe_steps=observe_steps, seed=int(seed))
         won = result.outcome == "goal"
         successes += won
@@ -118,6 +146,7 @@ def collect_demonstrations(
             "observe_steps": observe_steps,
             "gamma": gamma,
             "seeds": [int(seeds[0]), int(seeds[-1])] if len(seeds) else [],
+            "watch": None if watch is None else dict(watch),
         },
     }
 

@@ -17,7 +17,7 @@ from mirl_env.world import WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.metrics import wilson
 from mirl_learn.rl.artifacts import algo_class, check_compatible, check_env_id, identity, load_model, read_env_json
-from mirl_learn.rl.wrappers import stack_of, wrap_env
+from mirl_learn.rl.wrappers import input_size, wrap_env
 from mirl_learn.sweep import run_trials, seeded_trials
 
 __all__ = [
@@ -54,10 +54,10 @@ def load_rl(out_dir: str | Path, env: Any, *, device: str = "cpu") -> Any:
 
 def model_observation_space(meta: dict[str, Any], base: Any) -> spaces.Box:
     """The observation space the model of ``meta`` (an env.json) reads in the env ``base``:
-    the env's own, or its :class:`~mirl_learn.rl.wrappers.HistoryStack` (``wrappers.stack``)."""
-    frames, _ = stack_of(meta)
-    size = int(base.observation_space.shape[0])
-    return spaces.Box(0.0, 1.0, shape=(frames * size,), dtype=np.float32)
+    the env's own, or its :class:`~mirl_learn.rl.wrappers.HistoryStack` (``wrappers.stack``),
+    with the projected watch after it (``wrappers.watch``)."""
+    size = input_size(meta, int(base.observation_space.shape[0]))
+    return spaces.Box(0.0, 1.0, shape=(size,), dtype=np.float32)
 
 
 def make_eval_env(out_dir: str | Path, env_id: str | None = None, **env_kwargs: Any) -> gym.Env:

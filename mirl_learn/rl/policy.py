@@ -11,8 +11,9 @@ from gymnasium import spaces
 from mirl_learn.errors import UsageError
 from mirl_learn.methods import register_method
 from mirl_learn.rl.artifacts import check_compatible, identity, load_model, read_env_json
-from mirl_learn.rl.wrappers import HistoryBuffer, stack_of
-from mirl_learn.subject import SubjectPolicy, SubjectSettings, SubjectView
+from mirl_learn.rl.watch import ProjectedWatch, check_watch, watch_learner
+from mirl_learn.rl.wrappers import HistoryBuffer, input_size, stack_of
+from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = ["RLPolicy"]
 
@@ -23,10 +24,14 @@ class RLPolicy(SubjectPolicy):
 
     It sees what the gym env gives L (``view.observation``, and ``view.action_mask`` for
     maskable-ppo), through the history stack it was trained with (env.json's
-    ``wrappers.stack``, the same :class:`~mirl_learn.rl.wrappers.HistoryBuffer`), and acts from t=0, with ``deterministic`` (default True) actions; it
-    decides itself how long to wait at S, so a trial's ``observe_steps`` does not hold it
-    back. It learns nothing (no accuracy). A model trained for another map, observability or
-    time limit than the trial's is refused (UsageError, a ValueError).
+    ``wrappers.stack``, the same :class:`~mirl_learn.rl.wrappers.HistoryBuffer`), and acts
+    from t=0, with ``deterministic`` (default True) actions; it decides itself how long to
+    wait at S, so a trial's ``observe_steps`` does not hold it back. A plain agent learns
+    nothing (no accuracy). The hybrid agent, trained with the projected watch (env.json's
+    ``wrappers.watch``, :mod:`mirl_learn.rl.watch`), gets the watch here from its learner
+    fitted on this trial's own sightings, and reports that model. A model trained for
+    another map, observability or time limit than the trial's is refused (UsageError, a
+    ValueError).
     """
 
     def __init__(self, **options: Any):
@@ -39,7 +44,11 @@ class RLPolicy(SubjectPolicy):
         self.algo = ""
         self.stack: tuple[int, int] = (1, 1)
         self.history: HistoryBuffer | None = None
+        self._size = 0
+        self._rng = np.random.default_rng(0)
+        self.watch: ProjectedWatch | None = None
         self._last_t = -1
+        self._last_input: np.ndarray | None = None
 
     @classmethod
     def option_names(cls) -> list[str]:
@@ -49,25 +58,48 @@ class RLPolicy(SubjectPolicy):
         meta = read_env_json(self.out_dir)
         check_compatible(meta, identity(view.model), self.out_dir, "trial's world")
         stack = stack_of(meta)
-        if self.agent is None or self.algo != meta["algo"] or self.stack != stack:
-            self.algo, self.stack = meta["algo"], stack
-            frames, _ = stack
-            size = int(view.observation.shape[0])
-            obs_space = spaces.Box(0.0, 1.0, shape=(frames * size,), dtype=np.float32)  # the (stacked) gym env's
+        watch = (meta.get("wrappers") or {}).get("watch")
+        self.watch = None
+        if watch:
+            options = {k: v for k, v in watch.items() if k != "pool"}
+            full = check_watch(options)
+            self.watch = ProjectedWatch(
+                view.model,
+                watch_learner(full["learner"]),
+                **{k: full[k] for k in ("fit_at", "horizon", "depth", "particles")},
+            )
+        size = input_size(meta, int(view.observation.shape[0]))
+        if self.agent is None or self.algo != meta["algo"] or self.stack != stack or self._size != size:
+            self.algo, self.stack, self._size = meta["algo"], stack, size
+            obs_space = spaces.Box(0.0, 1.0, shape=(size,), dtype=np.float32)  # the wrapped gym env's
             self.agent = load_model(
                 self.out_dir, self.algo, obs_space, spaces.Discrete(len(view.action_mask)), device="cpu"
             )
         self.history = HistoryBuffer(self.stack[0], self.stack[1], int(view.observation.shape[0]))
+        self._rng = rng
         self._last_t = -1
+        self._last_input = None
 
     def _input(self, view: SubjectView) -> np.ndarray:
-        """The model's input at ``view.t``: the observation pushed once per step into the history."""
+        """The model's input at ``view.t``: the observation pushed once per step into the
+        history, and the projected watch if the agent was trained with one."""
         assert self.history is not None
-        if view.t == self._last_t:
-            return self.history.vector()
-        vec = self.history.reset(view.observation) if self._last_t < 0 else self.history.push(view.observation)
-        self._last_t = view.t
+        if view.t == self._last_t and self._last_input is not None:
+            return self._last_input
+        first = self._last_t < 0
+        vec = self.history.reset(view.observation) if first else self.history.push(view.observation)
+        if self.watch is not None:
+            feats = self.watch.reset(view, self._rng) if first else self.watch.features(view)
+            vec = np.concatenate([vec, feats])
+        self._last_t, self._last_input = view.t, vec
         return vec
+
+    def report(self) -> Report:
+        """The projected watch's learner's model, if the agent reads one (its accuracy is then reported)."""
+        if self.watch is None:
+            return Report()
+        rep = self.watch.learner.report()  # the learner's own (known-policy's holds no model)
+        return Report(learned=rep.learned, rounds=rep.rounds, learn_seconds=rep.learn_seconds, notes=rep.notes)
 
     def act(self, view: SubjectView) -> int:
         if self.agent is None:

@@ -15,6 +15,7 @@ import inspect
 import json
 import math
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from mirl_learn.rl.artifacts import (
     require,
     versions,
 )
+from mirl_learn.rl.watch import check_watch, fit_pool
 from mirl_learn.rl.wrappers import GoalShaping, check_wrapper_options, wrap_env, wrapper_record
 
 __all__ = ["TRAINING_CSV", "GoalShaping", "train_rl"]
@@ -214,6 +216,9 @@ def train_rl(
     demonstrations: str | Path | None = None,
     bc_epochs: int = 20,
     bc_value_weight: float = 0.0,
+    watch: Mapping[str, Any] | None = None,
+    watch_pool: int = 64,
+    watch_pool_seed: int = 900_000,
     overwrite: bool = False,
     **kwargs: Any,
 ) -> Path:
@@ -253,6 +258,11 @@ def train_rl(
             also fits the value to the demonstrations' returns; with demonstrations of
             successes only (the planners') that value is the demonstrator's, too high for
             the clone, so by default PPO's critic learns from its own rollouts.
+        watch: the hybrid agent: append L's projected watch to the input
+            (:mod:`mirl_learn.rl.watch`; options as :data:`~mirl_learn.rl.watch.WATCH_DEFAULTS`,
+            ``{}`` for the defaults). In training its models come from a pool of
+            ``watch_pool`` fits of the watch's learner, on the windows of the episodes seeded
+            ``watch_pool_seed, watch_pool_seed + 1, ...`` (recorded in env.json).
         overwrite: replace a model already in ``out_dir`` (else FileExistsError).
         **kwargs: passed to the algorithm (``learning_rate=``, ``n_steps=``, ...).
 
@@ -272,6 +282,11 @@ def train_rl(
     if vec_env not in ("dummy", "subproc"):
         raise UsageError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
     check_wrapper_options(reward, step_cost, stack, stack_stride, curriculum, curriculum_options)
+    watch_options = None if watch is None else check_watch(watch)
+    if watch_options is not None:
+        for name, v in (("watch_pool", watch_pool), ("watch_pool_seed", watch_pool_seed)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < (1 if name == "watch_pool" else 0):
+                raise UsageError(f"{name} must be a whole number >= {1 if name == 'watch_pool' else 0}, got {v!r}")
     if log_every is not None and (isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1):
         raise UsageError(f"log_every must be a whole number >= 1, got {log_every!r}")
     every = log_every or max(2048, int(timesteps) // 100)
@@ -288,6 +303,12 @@ def train_rl(
         if made != (stack, stack_stride if stack > 1 else made[1]):
             raise UsageError(
                 f"{demonstrations} was made with stack {made[0]} stride {made[1]}; this run stacks {stack} stride {stack_stride}"
+            )
+        made_watch = demos["meta"].get("watch")
+        made_watch = None if made_watch is None else check_watch({k: v for k, v in made_watch.items() if k != "pool"})
+        if made_watch != watch_options:
+            raise UsageError(
+                f"{demonstrations} was made with the projected watch {made_watch}; this run's is {watch_options}"
             )
     check_env_id(env_id)
     out = Path(out_dir)
@@ -308,7 +329,8 @@ def train_rl(
         raise UsageError(f"--env-kwargs {json.dumps(env_kwargs)}: {env_id} does not take them ({exc})") from None
     base: Any = probe.unwrapped
     ident = identity(base.model)
-    config = base.config.model_dump(mode="json")
+    env_config = base.config
+    config = env_config.model_dump(mode="json")
     probe.close()
 
     tb: str | None = str(out / TB_DIR)  # made by SB3 when training starts
@@ -322,6 +344,20 @@ def train_rl(
         )
         tb = None
 
+    pool = None
+    watch_record = None
+    if watch_options is not None:
+        pool_seeds = range(int(watch_pool_seed), int(watch_pool_seed) + int(watch_pool))
+        pool = fit_pool(
+            env_config,
+            watch_options["learner"],
+            pool_seeds,
+            observability=observability,
+            steps=watch_options["fit_at"],
+            progress=progress,
+        )
+        watch_record = watch_options | {"pool": {"size": int(watch_pool), "first_seed": int(watch_pool_seed)}}
+
     utils.set_random_seed(seed)
     gamma = float(kwargs.get("gamma", 0.99))  # PPO's and DQN's default discount
     record = wrapper_record(
@@ -333,6 +369,7 @@ def train_rl(
         stack_stride=stack_stride,
         curriculum=curriculum,
         curriculum_options=curriculum_options,
+        watch=watch_record,
     )
     venv = env_util.make_vec_env(
         _importable(env_id) if vec_env == "subproc" else env_id,
@@ -340,7 +377,7 @@ def train_rl(
         seed=seed,
         env_kwargs=make_kwargs,
         vec_env_cls=vec.SubprocVecEnv if vec_env == "subproc" else vec.DummyVecEnv,
-        wrapper_class=functools.partial(wrap_env, record=record, training=True),
+        wrapper_class=functools.partial(wrap_env, record=record, training=True, pool=pool),
     )
     user_kwargs = dict(kwargs)  # the caller's options (for the message when the algorithm refuses them)
     if algo == "dqn":

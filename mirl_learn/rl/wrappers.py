@@ -24,7 +24,7 @@ steps a scripted walker takes for the agent (those steps are the env's own steps
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -33,7 +33,9 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from mirl_learn.errors import UsageError
+from mirl_learn.learned import Learned
 from mirl_learn.paths import goal_distance, shortest_path_policy
+from mirl_learn.rl.watch import WatchInput, watch_learner, watch_size
 
 __all__ = [
     "CURRICULA",
@@ -44,6 +46,7 @@ __all__ = [
     "HistoryStack",
     "StartCurriculum",
     "check_wrapper_options",
+    "input_size",
     "stack_of",
     "wrap_env",
     "wrapper_record",
@@ -268,13 +271,22 @@ class StartCurriculum(gym.Wrapper):
             self._rng = np.random.default_rng([int(seed), 0x5EED])
         target, wait = self.draw_start()
         obs, info = self.env.reset(seed=seed, options=options)
-        for _ in range(self.MAX_TRIES):
-            obs, info, walked, ok = self._walk(obs, info, target, wait)
-            if ok:
-                break
-            obs, info = self.env.reset(options=options)
-        else:  # never got there undetected: the benchmark's start
-            walked = 0
+        quiet = self.env.has_wrapper_attr("quiet_watch")  # a projected watch: forecast only what the agent reads
+        if quiet:
+            self.env.set_wrapper_attr("quiet_watch", True)
+        try:
+            for _ in range(self.MAX_TRIES):
+                obs, info, walked, ok = self._walk(obs, info, target, wait)
+                if ok:
+                    break
+                obs, info = self.env.reset(options=options)
+            else:  # never got there undetected: the benchmark's start
+                walked = 0
+        finally:
+            if quiet:
+                self.env.set_wrapper_attr("quiet_watch", False)
+        if quiet and walked:
+            obs = self.env.get_wrapper_attr("read_watch")(obs)
         self._walked = walked
         self._start = int(self._dist[_world(self.env).subject])
         return obs, self._tag(info)
@@ -353,8 +365,11 @@ def wrapper_record(
     stack_stride: int = 1,
     curriculum: str = "none",
     curriculum_options: Mapping[str, Any] | None = None,
+    watch: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """What env.json's ``wrappers`` entry records: enough for :func:`wrap_env` to rebuild them."""
+    """What env.json's ``wrappers`` entry records: enough for :func:`wrap_env` to rebuild them
+    (``watch``: the projected watch's options, :data:`~mirl_learn.rl.watch.WATCH_DEFAULTS`
+    and the training pool's ``pool``; None: no watch)."""
     return {
         "reward": {"kind": reward, "step_cost": float(step_cost), "timeout_terminal": reward == "benchmark"},
         "shaping": None
@@ -364,6 +379,7 @@ def wrapper_record(
         "curriculum": None
         if curriculum == "none"
         else {"kind": curriculum, **CURRICULUM_DEFAULTS} | dict(curriculum_options or {}),
+        "watch": None if watch is None else dict(watch),
     }
 
 
@@ -373,12 +389,26 @@ def stack_of(meta: Mapping[str, Any]) -> tuple[int, int]:
     return int(stack.get("frames", 1)), int(stack.get("stride", 1))
 
 
-def wrap_env(env: gym.Env, record: Mapping[str, Any] | None, *, training: bool) -> gym.Env:
+def input_size(meta: Mapping[str, Any], obs_size: int) -> int:
+    """Floats in the input of the model of ``meta`` (an env.json) on an env whose observation
+    has ``obs_size``: the stack's frames, then the projected watch's (:func:`watch_size`)."""
+    frames, _ = stack_of(meta)
+    watch = (meta.get("wrappers") or {}).get("watch")
+    extra = 0 if not watch else watch_size(int(watch["horizon"]), int(watch["depth"]))
+    return frames * int(obs_size) + extra
+
+
+def wrap_env(
+    env: gym.Env, record: Mapping[str, Any] | None, *, training: bool, pool: Sequence[Learned] | None = None
+) -> gym.Env:
     """``env`` in the wrappers a :func:`wrapper_record` names (None: none).
 
-    With ``training=False`` (evaluation, trials) only the observation's wrapper (the stack)
-    is applied: the env's own reward, no shaping and no curriculum, so an evaluation's
-    episodes are the benchmark's, from S at t = 0 (its outcomes are read from ``info``).
+    With ``training=False`` (evaluation, trials) only the observation's wrappers (the stack,
+    the projected watch) are applied: the env's own reward, no shaping and no curriculum, so
+    an evaluation's episodes are the benchmark's, from S at t = 0 (its outcomes are read
+    from ``info``). The projected watch (:class:`~mirl_learn.rl.watch.WatchInput`) fits its
+    learner on each episode in evaluation, and draws from ``pool`` (the fits
+    :func:`~mirl_learn.rl.watch.fit_pool` made) in training, where ``pool`` is required.
     """
     if not record:
         return env
@@ -395,6 +425,12 @@ def wrap_env(env: gym.Env, record: Mapping[str, Any] | None, *, training: bool) 
     stack = record.get("stack") or {"frames": 1, "stride": 1}
     if int(stack["frames"]) > 1:
         env = HistoryStack(env, frames=int(stack["frames"]), stride=int(stack["stride"]))
+    watch = record.get("watch")
+    if watch:
+        options = {k: v for k, v in watch.items() if k != "pool"}
+        if training and pool is None:
+            raise UsageError("training with the projected watch needs its pool of fitted models (fit_pool)")
+        env = WatchInput(env, watch_learner(options["learner"], pool if training else None), options)
     cur = record.get("curriculum")
     if training and cur:
         env = StartCurriculum(
