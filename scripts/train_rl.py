@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -76,13 +77,15 @@ def compare(argv: list[str]) -> int:
         rows += r
         summary.append(s)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    text = io.StringIO()
+    w = csv.DictWriter(text, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    with atomic_open(out) as fh:
+        fh.write(text.getvalue().encode("utf-8"))
     meta = vars(args) | {"rows": str(out)}
-    out.with_suffix(".json").write_text(json.dumps({"command": meta, "summary": summary}, indent=2) + "\n")
+    with atomic_open(out.with_suffix(".json")) as fh:
+        fh.write((json.dumps({"command": meta, "summary": summary}, indent=2) + "\n").encode("utf-8"))
     print(f"wrote {out} and {out.with_suffix('.json')}")
     return 0
 

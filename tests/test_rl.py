@@ -925,3 +925,26 @@ def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path)
     )
     assert bad.returncode == 2
     assert "--line takes LABEL=VALUE" in bad.stderr
+
+
+@pytest.mark.expensive
+def test_the_paired_script_tests_models_against_each_other(trained: dict[str, Path], tmp_path: Path) -> None:
+    """``train_rl.py paired --between-models``: every model against every baseline and, with
+    the flag, against every other model, McNemar on the same seeds; the JSON is the printout's."""
+    import subprocess
+
+    from mirl_learn.rl import mcnemar
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
+    out = tmp_path / "deep" / "paired.json"
+    models = [str(trained["ppo"]), str(trained["dqn"])]
+    argv = [sys.executable, str(script), "paired", *models, "--first-seed", "7", "--episodes", "6"]
+    argv += ["--baselines", "shortest-path", "--observe-steps", "10", "--between-models", "--out", str(out)]
+    done = subprocess.run(argv, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["seeds"] == [7, 12]
+    pairs = [(t["model"], t["baseline"]) for t in result["tests"]]
+    assert pairs == [(models[0], "shortest-path"), (models[1], "shortest-path"), (models[0], models[1])]
+    want = mcnemar(evaluate_rl(models[0], seeds=range(7, 13)), evaluate_rl(models[1], seeds=range(7, 13)))
+    assert {k: result["tests"][2][k] for k in want} == want

@@ -10,6 +10,8 @@ compare with simply training an RL agent in the same env on the same partial vie
   potential-based goal shaping (:class:`GoalShaping`), a stacked history of the observation
   (:class:`HistoryStack`) and a curriculum over L's start (:class:`StartCurriculum`), all
   recorded in ``env.json`` so that evaluation and trials rebuild what the model sees;
+* :mod:`~mirl_learn.rl.watch`: the hybrid agent's extra input, L's projected watch from a
+  learned model of the patrollers (:class:`~mirl_learn.rl.watch.WatchInput`, ``--watch``);
 * :mod:`~mirl_learn.rl.artifacts`: the directory a run writes (``model.zip``, ``env.json``,
   ``tb/``) and the check that refuses an agent of another map, observability or time scale;
 * :mod:`~mirl_learn.rl.evaluate`: :func:`load_rl`, :func:`evaluate_rl` (SB3's
