@@ -264,6 +264,22 @@ def test_a_hybrid_agent_trains_and_acts_in_a_trial_as_in_the_gym_env(tmp_path: P
         assert (result.outcome, result.steps) == (outcome, steps)
         assert result.lba is not None  # maxent's model, fitted on the trial's own window
     assert peak > 0  # some risk on the way: the watch itself was compared, not only zeros
+    # the same agent with another learner's watch: known-policy's (no model reported)
+    told = run_trial(
+        "hallway-v2",
+        "rl",
+        method_options={"model": str(out), "watch_learner": "known-policy"},
+        observability=1.0,
+        seed=2,
+    )
+    assert told.lba is None
+    with pytest.raises(ValueError, match="unknown method"):
+        get_method("rl", model=str(out), watch_learner="oracle")
+    plain = train_rl(V2, "ppo", 64, 0, 1.0, tmp_path / "plain", progress=False, n_steps=64, batch_size=64)
+    with pytest.raises(ValueError, match="trained without the projected watch"):
+        run_trial(
+            "hallway-v2", "rl", method_options={"model": str(plain), "watch_learner": "maxent"}, observability=1.0
+        )
 
 
 def test_a_curriculum_walk_follows_the_filter_but_forecasts_only_the_agent_s_first_input(

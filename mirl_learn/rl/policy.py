@@ -29,7 +29,9 @@ class RLPolicy(SubjectPolicy):
     wait at S, so a trial's ``observe_steps`` does not hold it back. A plain agent learns
     nothing (no accuracy). The hybrid agent, trained with the projected watch (env.json's
     ``wrappers.watch``, :mod:`mirl_learn.rl.watch`), gets the watch here from its learner
-    fitted on this trial's own sightings, and reports that model. A model trained for
+    fitted on this trial's own sightings, and reports that model; the option
+    ``watch_learner`` replaces that learner (e.g. ``known-policy``: the same agent with the
+    true model's watch, for what the learned model's errors cost it). A model trained for
     another map, observability or time limit than the trial's is refused (UsageError, a
     ValueError).
     """
@@ -40,6 +42,9 @@ class RLPolicy(SubjectPolicy):
             raise UsageError("method 'rl' needs the option model=DIR, a directory written by `mirl train-rl`")
         self.out_dir = Path(options["model"])
         self.deterministic = bool(options.get("deterministic", True))
+        self.watch_override = options.get("watch_learner")
+        if self.watch_override is not None:
+            watch_learner(str(self.watch_override))  # UsageError now, not at the first episode
         self.agent: Any = None
         self.algo = ""
         self.stack: tuple[int, int] = (1, 1)
@@ -52,7 +57,7 @@ class RLPolicy(SubjectPolicy):
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["model", "deterministic"]
+        return ["model", "deterministic", "watch_learner"]
 
     def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
         meta = read_env_json(self.out_dir)
@@ -60,12 +65,13 @@ class RLPolicy(SubjectPolicy):
         stack = stack_of(meta)
         watch = (meta.get("wrappers") or {}).get("watch")
         self.watch = None
+        if self.watch_override is not None and not watch:
+            raise UsageError(f"{self.out_dir} was trained without the projected watch: watch_learner does not apply")
         if watch:
-            options = {k: v for k, v in watch.items() if k != "pool"}
-            full = check_watch(options)
+            full = check_watch({k: v for k, v in watch.items() if k != "pool"})
             self.watch = ProjectedWatch(
                 view.model,
-                watch_learner(full["learner"]),
+                watch_learner(str(self.watch_override or full["learner"])),
                 **{k: full[k] for k in ("fit_at", "horizon", "depth", "particles")},
             )
         size = input_size(meta, int(view.observation.shape[0]))
