@@ -12,7 +12,7 @@ bound (the share of its episodes that admit an undetected route), then exact McN
 tests (two-sided binomial test on the discordant pairs; scipy) for: each method against
 the bound on its episodes, known-policy against each other method, each method against
 random, the learners against each other, and each labelled method against its unlabelled
-twin. For the methods that learn it adds their mean policy agreement with the true policies
+twin, and the pairs named by ``--pair``. For the methods that learn it adds their mean policy agreement with the true policies
 and paired t-tests of it between every two of them. ``b`` counts episodes only
 the first succeeds in, ``c`` only the second.
 """
@@ -91,7 +91,7 @@ def pairs(methods: list[str]) -> list[tuple[str, str]]:
         out += [("known-policy", m) for m in plain if m not in ("known-policy", "random")]
     if "random" in plain:
         out += [(m, "random") for m in runs if m != "random"]
-    learners = [m for m in ("mirl-interaction", "mirl", "maxent") if m in plain]
+    learners = [m for m in ("mirl-em", "mirl-interaction", "mirl", "maxent") if m in plain]
     out += [(a, b) for i, a in enumerate(learners) for b in learners[i + 1 :]]
     out += [(m.split(" (")[0], m) for m in runs if " (" in m and m.split(" (")[0] in methods]
     return list(dict.fromkeys(out))
@@ -100,6 +100,14 @@ def pairs(methods: list[str]) -> list[tuple[str, str]]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweeps", nargs="+", help="results directories, each optionally DIR:LABEL")
+    parser.add_argument(
+        "--pair",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("FIRST", "SECOND"),
+        help='also test these two methods as the tables name them (e.g. --pair "rl (hybrid)" mirl-em); repeatable',
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     try:
@@ -116,7 +124,12 @@ def main() -> int:
             wins, n = sum(table[point][m].values()), len(table[point][m])
             lo, hi = wilson(wins, n)
             rates[m] = {"n": n, "success": wins / n, "ci95": [lo, hi]}
-        tests = [{"first": a, "second": b, **mcnemar(table[point][a], table[point][b])} for a, b in pairs(methods)]
+        missing = sorted({m for pair in args.pair for m in pair} - set(methods))
+        if missing:
+            print(f"paired_table: --pair names {missing}, not among {methods} at {point}", file=sys.stderr)
+            return 2
+        wanted = list(dict.fromkeys([*pairs(methods), *(tuple(pair) for pair in args.pair)]))
+        tests = [{"first": a, "second": b, **mcnemar(table[point][a], table[point][b])} for a, b in wanted]
         learners = agreement.get(point, {})
         means = {m: float(sum(v.values()) / len(v)) for m, v in learners.items()}
         agree_tests = []

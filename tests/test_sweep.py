@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 import signal
@@ -547,3 +548,35 @@ def test_cli_runs_per_point_is_a_prefix_of_the_full_sweep(tmp_path):
     rows = read_results(out)
     assert len(rows) == 6
     assert first <= {r["trial_id"] for r in rows}
+
+
+def test_paired_table_tests_the_pairs_it_is_asked_for() -> None:
+    """``scripts/paired_table.py --pair A B``: McNemar on the episodes both ran, counted from
+    the committed rows here; a name the tables do not hold is a usage error."""
+    root = Path(__file__).resolve().parents[1]
+    em, hyb = root / "docs/results/v2-hallway-em-low", root / "docs/results/v2-hallway-rl-hybrid-low"
+    script = root / "scripts/paired_table.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(em), f"{hyb}:hybrid", "--pair", "rl (hybrid)", "mirl-em", "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    (point,) = json.loads(done.stdout)
+    (test,) = [t for t in point["tests"] if (t["first"], t["second"]) == ("rl (hybrid)", "mirl-em")]
+
+    def wins(path: Path) -> dict[str, int]:
+        with (path / "results.csv").open() as fh:
+            return {r["seed"]: int(r["success"]) for r in csv.DictReader(fh)}
+
+    a, b = wins(hyb), wins(em)
+    assert test["n"] == len(set(a) & set(b)) == 200
+    assert (test["b"], test["c"]) == (
+        sum(a[k] and not b[k] for k in a),
+        sum(b[k] and not a[k] for k in a),
+    )
+    bad = subprocess.run(
+        [sys.executable, str(script), str(em), "--pair", "rl (hybrid)", "mirl-em"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2
+    assert "--pair names ['rl (hybrid)']" in bad.stderr

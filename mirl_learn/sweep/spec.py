@@ -74,7 +74,7 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "weights": _Name,
     },
     "mirl-em": {"max_iter": _Count, "tol": _Positive, "l2": _Positive, "jump": _Probability, "m_iter": _Count},
-    "rl": {"model": _Name, "deterministic": StrictBool},
+    "rl": {"model": _Name, "deterministic": StrictBool, "watch_learner": _Name},
 }
 
 
