@@ -1,0 +1,13 @@
+# The v1 hallway (fixed view from S) at observability 0.14 after 50 steps, with today's
+# default subject (the reacting planner) and every learner, on the episodes of
+# v1-hallway-baseline-low (same root seed and point; that sweep predates the reacting
+# subject, so its rows are of the route planner). The RL baselines on v1 pair with these
+# rows (configs/sweeps/v1-hallway-rl-low.yaml).
+name: v1-hallway-react-low
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config: [hallway-v1]
+  method: [clairvoyant, known-policy, mirl-em, mirl-interaction, random]
+  observability: [0.14]
+  observe_steps: [50]
