@@ -38,6 +38,7 @@ from pathlib import Path
 
 from mirl_env.files import atomic_open
 from mirl_learn.cli import main as mirl_main
+from mirl_learn.errors import UsageError
 from mirl_learn.rl import (
     BASELINES,
     evaluate_baseline,
@@ -295,6 +296,21 @@ def demos(argv: list[str]) -> int:
 
 
 def run(argv: list[str]) -> int:
+    """The subcommand of ``argv``; a user's error (bad options, files, models) is one line on
+    stderr and exit code 2, not a traceback."""
+    try:
+        return _dispatch(argv)
+    except (UsageError, FileNotFoundError, FileExistsError) as exc:
+        name = argv[0] if argv and argv[0] in SUBCOMMANDS else "train"
+        print(f"train_rl.py {name}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+#: The subcommands besides ``train`` (the default), which is ``mirl train-rl``.
+SUBCOMMANDS = ("compare", "evaluate", "paired", "curve", "demos", "train")
+
+
+def _dispatch(argv: list[str]) -> int:
     if argv and argv[0] == "compare":
         return compare(argv[1:])
     if argv and argv[0] == "evaluate":
