@@ -223,7 +223,8 @@ def curve(argv: list[str]) -> int:
             ax.plot(steps, [float(r["success"]) for r in rows], ls=":", color=line.get_color(), label="all starts")
         ax_d.plot(steps, [int(r["d_max"]) for r in rows], color=line.get_color())
     for k, (label, value) in enumerate(lines):
-        ax.axhline(value, color=f"C{7 + k % 3}", ls="--", lw=1)
+        # after the curves' colours, so that no two lines share one (up to ten in all)
+        ax.axhline(value, color=f"C{(len(args.dirs) + k) % 10}", ls=("--", "-.", ":")[k % 3], lw=1)
         ax.annotate(
             label, (0, value), xycoords=("axes fraction", "data"), xytext=(3, 2), textcoords="offset points", fontsize=7
         )

@@ -1,0 +1,20 @@
+name: v1-hallway-react
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config:
+  - hallway-v1
+  method:
+  - clairvoyant
+  - known-policy
+  - mirl-em
+  - mirl-interaction
+  - random
+  observability:
+  - 1.0
+  observe_steps:
+  - 100
+  max_steps:
+  - null
+method_options: {}
+subject: {}
