@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -918,6 +919,21 @@ def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path)
     assert done.returncode == 0, done.stderr
     assert all(p.stat().st_size > 0 for p in outs)
     assert "mIRL-EM 0.905" in outs[1].read_text()
+    # four reference lines beside one curve: five lines, five colours of matplotlib's cycle
+    lines = [f"line {k}={0.2 * k}" for k in range(1, 5)]
+    done = subprocess.run(
+        [sys.executable, str(script), "curve", str(csv_path), "--out", str(outs[1])]
+        + [a for line in lines for a in ("--line", line)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    assert done.returncode == 0, done.stderr
+    from matplotlib.colors import to_hex
+
+    cycle = {to_hex(f"C{k}") for k in range(10)}
+    strokes = set(re.findall(r"stroke: (#[0-9a-f]{6})", outs[1].read_text()))
+    assert len(strokes & cycle) == 5, strokes
     bad = subprocess.run(
         [sys.executable, str(script), "curve", str(csv_path), "--out", str(outs[0]), "--line", "no-value"],
         capture_output=True,
