@@ -54,14 +54,14 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from mirl_env.world import WorldModel
+from mirl_learn.games import candidate_equilibria
 from mirl_learn.learned import Learned
 from mirl_learn.maxent import maxent_irl, soft_policy_gradient
 from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.mirl import candidate_equilibria
 from mirl_learn.observations import Observations
 from mirl_learn.solvers import _csr_matvec, greedy_policy, soft_value_iteration, value_iteration
 
-__all__ = ["Block", "Chains", "EMFit", "Smoothed", "em_fit", "mirl_em", "smooth"]
+__all__ = ["TREMBLE", "Block", "Chains", "EMFit", "SightingCheck", "Smoothed", "em_fit", "mirl_em", "smooth"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -335,6 +335,48 @@ def smooth(
     (:class:`Chains` compiled and run once; its arguments, and ``policies`` per block,
     ``pi[p, a]``, (P, A))."""
     return Chains(next_pose, noise, watched, blocks, cooldown=cooldown, jump=jump).smooth(policies)
+
+
+#: The tremble of a deterministic policy whose sightings :class:`SightingCheck` scores.
+TREMBLE = 0.01
+
+
+class SightingCheck:
+    """How well a deterministic policy explains one patroller's sightings, to choose between
+    fits: ``log p(y_n | pi)`` by the E-step's forward pass (:class:`Chains`, one chain per
+    patroller, compiled once, no interactions), the policy *trembling*: with probability
+    ``tremble`` the patroller intends a uniformly random action, so that a policy that
+    disagrees with a move L saw is penalised (about ``log tremble`` a move) rather than
+    ruled out. The occluded stretches count: a policy that keeps the patroller away for as
+    long as L missed it explains the sightings better than one that would have brought it
+    back into view.
+
+    Args:
+        model: the world model L fits with (its noise and geometry).
+        obs: L's sightings.
+        tremble: in (0, 1].
+        jump: the chains' unexplained-step probability (:class:`Chains`).
+    """
+
+    def __init__(self, model: WorldModel, obs: Observations, *, tremble: float = TREMBLE, jump: float = 1e-4):
+        if not 0.0 < tremble <= 1.0:
+            raise ValueError(f"tremble must be in (0, 1], got {tremble}")
+        self.tremble = float(tremble)
+        nxt = model.patroller.next_pose
+        self._chains = [
+            Chains(nxt, model.model_noise, obs.observed_states, [Block(obs.sightings[n])], jump=jump)
+            for n in range(obs.n_patrollers)
+        ]
+        self._n_actions = nxt.shape[1]
+
+    def log_likelihood(self, n: int, policy: npt.ArrayLike) -> float:
+        """``log p(y_n | policy)`` for patroller ``n`` and a deterministic policy (P,)."""
+        pi = np.asarray(policy, dtype=np.int64)
+        A = self._n_actions
+        soft = np.full((len(pi), A), self.tremble / A)
+        soft[np.arange(len(pi)), pi] += 1.0 - self.tremble
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self._chains[n].smooth([soft])[0].log_likelihood
 
 
 @dataclass(frozen=True)

@@ -27,16 +27,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from mirl_env.interaction import STRATEGIES, TABLE1_PAYOFFS
 
+if TYPE_CHECKING:
+    from mirl_learn.observations import Observations
+
 __all__ = [
     "DEFAULT_TOL",
     "NormalFormGame",
     "best_response_mask",
+    "candidate_equilibria",
     "corridor_game",
     "observed_equilibrium_game",
     "pure_nash_equilibria",
@@ -249,3 +254,13 @@ def random_game(
             raise ValueError(f"high must be a finite positive number, got {high}")
         payoffs = rng.uniform(0.0, float(high), size=full)
     return NormalFormGame(payoffs)
+
+
+def candidate_equilibria(obs: Observations) -> list[tuple[str, str]]:
+    """The equilibria L considers: the profiles of the interactions it saw, else every pure
+    equilibrium of the corridor game (Table 1)."""
+    seen = sorted({i.profile for i in obs.interactions})
+    if seen:
+        return [(a, b) for a, b in seen]
+    game = corridor_game()
+    return [(str(a), str(b)) for a, b in (game.named(p) for p in pure_nash_equilibria(game))]

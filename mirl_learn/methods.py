@@ -151,6 +151,9 @@ class RandomStart(SubjectPolicy):
 def _check_search(options: dict[str, Any]) -> None:
     if "search" in options and options["search"] not in SEARCHES:
         raise UsageError(f"search must be one of {list(SEARCHES)}, got {options['search']!r}")
+    samples = options.get("samples", 0)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+        raise UsageError(f"samples must be a whole number >= 0, got {samples!r}")
 
 
 @register_method("mirl")
@@ -159,7 +162,7 @@ class MIRLStar(PlanningPolicy):
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_evaluations", "search"]
+        return ["max_evaluations", "search", "samples", "seed"]
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -184,7 +187,7 @@ class MIRLInteraction(PlanningPolicy):
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_evaluations", "rollouts_per_candidate", "seed", "search", "weights"]
+        return ["max_evaluations", "rollouts_per_candidate", "seed", "search", "samples", "weights"]
 
     def __init__(self, **options: Any):
         super().__init__(**options)

@@ -39,8 +39,13 @@ Two departures from the printed objective, both about noise (docs/design-notes.m
   a sign error); the constraint is their convex combination (Eq. 11). Moves inside
   interactions L saw are explained by the equilibrium, not by the patrollers' policies.
 
-Both start Nelder-Mead from a maximum causal entropy fit (L-BFGS) on the observed pairs,
-a fast and well-conditioned first guess.
+Both start from a maximum causal entropy fit (L-BFGS) on the observed pairs (the
+``maxent`` method). The default search (``"global"``, :func:`search_weights`) screens 128
+quasi-random directions before Nelder-Mead, because the objective's low basins are usually
+far from that start and a local search stalls in spurious minima between the two; and it
+keeps a patroller's end only if its policy explains the sightings, occluded stretches
+included, better than the start's (:class:`~mirl_learn.em.SightingCheck`). The paper's
+single run (``"paper"``) and the local kept-best search (``"best"``) stay selectable.
 """
 
 from __future__ import annotations
@@ -51,11 +56,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize
-from scipy.special import logsumexp
+from scipy.special import logsumexp, ndtri
+from scipy.stats import qmc
 
 from mirl_env.world import WorldModel
+from mirl_learn.em import SightingCheck
 from mirl_learn.evidence import equilibrium_evidence, evidence_weights
-from mirl_learn.games import corridor_game, pure_nash_equilibria
+from mirl_learn.games import candidate_equilibria
 from mirl_learn.learned import Learned
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
@@ -71,19 +78,10 @@ __all__ = [
     "mirl_interaction",
     "mirl_star",
     "search_weights",
+    "sphere_points",
 ]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def candidate_equilibria(obs: Observations) -> list[tuple[str, str]]:
-    """The equilibria L considers: the profiles of the interactions it saw, else every pure
-    equilibrium of the corridor game (Table 1)."""
-    seen = sorted({i.profile for i in obs.interactions})
-    if seen:
-        return [(a, b) for a, b in seen]
-    game = corridor_game()
-    return [(str(a), str(b)) for a, b in (game.named(p) for p in pure_nash_equilibria(game))]
 
 
 class _Patroller:
@@ -157,6 +155,18 @@ def _unit_or(x: FloatArray, fallback: FloatArray) -> FloatArray:
     return fallback if u is None else u
 
 
+def _explains_better(check: SightingCheck, n: int, p: _Patroller, w: FloatArray, w0: FloatArray) -> bool:
+    """Whether patroller ``n``'s greedy policy at ``w`` explains its sightings strictly better
+    than at the start ``w0`` (a tie keeps the start). A record the chain cannot produce
+    under the start either (log-likelihood -inf: a step unseen where L watches every pose,
+    as in a log whose view changed) says nothing, and the search's end is kept."""
+    pi, pi0 = p.solve(w)[0], p.solve(w0)[0]
+    if np.array_equal(pi, pi0):
+        return True
+    start = check.log_likelihood(n, pi0)
+    return not np.isfinite(start) or check.log_likelihood(n, pi) > start
+
+
 def _initial_weights(model: WorldModel, p: _Patroller, use_maxent: bool) -> FloatArray:
     K = model.phi.shape[2]
     prior = np.zeros(K)
@@ -173,8 +183,8 @@ class StarObjective:
     (scaled to unit norm; 1e12 at the origin), with the pieces it is made of, for the fit and
     for diagnosis (``scripts/diagnose_objective.py``)."""
 
-    def __init__(self, model: WorldModel, obs: Observations, n: int):
-        self.patroller = _Patroller(model, obs, n, without_interactions=False)
+    def __init__(self, model: WorldModel, obs: Observations, n: int, *, without_interactions: bool = False):
+        self.patroller = _Patroller(model, obs, n, without_interactions=without_interactions)
 
     def __call__(self, x: FloatArray) -> float:
         return self.terms(x)[0]
@@ -201,14 +211,45 @@ def maxent_fit(model: WorldModel, obs: Observations) -> Learned:
 #: How mIRL*+Interaction weighs its final candidate equilibria (:func:`mirl_interaction`).
 EQUILIBRIUM_WEIGHTS = ("distance", "evidence")
 
-#: The searches over weights: ``"best"`` (the default) and ``"paper"`` (:func:`search_weights`).
-SEARCHES = ("best", "paper")
+#: The searches over weights: ``"global"`` (the default), ``"best"`` and ``"paper"``
+#: (:func:`search_weights`).
+SEARCHES = ("global", "best", "paper")
+
+#: Quasi-random unit directions the ``"global"`` search screens before Nelder-Mead.
+SCREEN_SAMPLES = 128
+
+
+def sphere_points(dim: int, n: int, seed: int) -> FloatArray:
+    """``n`` quasi-random directions on the unit sphere in ``dim`` dimensions, (n, dim):
+    a scrambled Sobol sequence (scipy.stats.qmc, scrambled by a Generator of ``seed``)
+    pushed through the normal quantile and normalised, so they cover the sphere evenly."""
+    u = qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed)).random(n)
+    z = ndtri(np.clip(u, 1e-12, 1.0 - 1e-12))
+    return np.asarray(z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12), dtype=np.float64)
+
+
+def screen(f: Callable[[FloatArray], float], x0: FloatArray, points: FloatArray) -> tuple[FloatArray, float]:
+    """The best of ``x0`` and ``points`` (rows) by ``f``: ``(x, f(x))``; ``x0`` is kept
+    unless a point is better by Nelder-Mead's tolerance (1e-3, relative)."""
+    best_x, best_f = np.asarray(x0, dtype=np.float64), float(f(x0))
+    values = np.array([f(x) for x in points])
+    if len(values):
+        j = int(np.argmin(values))
+        if values[j] < best_f - 1e-3 * max(1.0, abs(best_f)):
+            best_x, best_f = np.asarray(points[j], dtype=np.float64), float(values[j])
+    return best_x, best_f
 
 
 def search_weights(
-    f: Callable[[FloatArray], float], x0: FloatArray, *, max_evaluations: int, search: str = "best"
+    f: Callable[[FloatArray], float],
+    x0: FloatArray,
+    *,
+    max_evaluations: int,
+    search: str = "global",
+    samples: int = SCREEN_SAMPLES,
+    seed: int = 0,
 ) -> tuple[FloatArray, float, int]:
-    """Minimise ``f`` from ``x0`` by Nelder-Mead; returns ``(x, f(x), evaluations)``.
+    """Minimise ``f`` from ``x0``; returns ``(x, f(x), evaluations)``.
 
     ``"paper"``: one run from scipy's default simplex (5% steps), its best vertex whatever
     it is. The objective is a step function of the weights almost everywhere (it reads
@@ -220,9 +261,22 @@ def search_weights(
     changes), and a point replaces the best only if it is better by more than Nelder-Mead's
     own tolerance (1e-3, relative): ties keep the earlier point, the start first, so the
     search does not trade a fit for another policy that its objective barely tells apart.
+    It stays near its start: on the v1 hallway its ends are often spurious minima that
+    score between the start and the truth (docs/results/learners-v1.md).
+    ``"global"``: first a screen of ``samples`` quasi-random unit directions
+    (:func:`sphere_points` of ``seed``) beside ``x0``, then ``"best"`` from the best of
+    them (``x0`` kept on ties), with ``max_evaluations`` of its own: the truth's basin is
+    usually away from the start, and the screen finds it. mIRL*'s methods check its end
+    against the start by the sightings' likelihood (:func:`mirl_star`).
     """
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {list(SEARCHES)}, got {search!r}")
+    if search == "global":
+        if samples < 0:
+            raise ValueError(f"samples must be >= 0, got {samples}")
+        x1, _ = screen(f, x0, sphere_points(len(x0), samples, seed) if samples else np.zeros((0, len(x0))))
+        x, fx, used = search_weights(f, x1, max_evaluations=max_evaluations, search="best")
+        return x, fx, used + samples + 1
     options = {"xatol": 1e-3, "fatol": 1e-3}
     if search == "paper":
         res = minimize(f, x0, method="Nelder-Mead", options={"maxfev": max_evaluations, **options})
@@ -250,12 +304,21 @@ def mirl_star(
     *,
     max_evaluations: int = 150,
     init: str = "maxent",
-    search: str | None = "best",
+    search: str | None = "global",
+    samples: int = SCREEN_SAMPLES,
+    seed: int = 0,
 ) -> Learned:
     """mIRL*: each patroller on its own, with exact visitation and no interaction model
-    (``search``: :func:`search_weights`; None keeps the start: :func:`maxent_fit`)."""
+    (``search``, ``samples``, ``seed``: :func:`search_weights`; None keeps the start:
+    :func:`maxent_fit`).
+
+    With the ``"global"`` search the fit keeps a patroller's search end only if its policy
+    explains that patroller's sightings better than the start's does
+    (:class:`~mirl_learn.em.SightingCheck`): the objective, fed by the counts of what L saw,
+    can rank a policy first that the timing of the sightings rules out."""
     t0 = time.perf_counter()
     weights, policies, total, evals, notes = [], [], 0.0, 0, []
+    check = SightingCheck(model, obs) if search == "global" else None
     for n in range(obs.n_patrollers):
         f = StarObjective(model, obs, n)
         p = f.patroller
@@ -266,10 +329,15 @@ def mirl_star(
         elif search is None:
             w = x0
         else:
-            x, fx, used = search_weights(f, x0, max_evaluations=max_evaluations, search=search)
+            x, fx, used = search_weights(
+                f, x0, max_evaluations=max_evaluations, search=search, samples=samples, seed=seed + n
+            )
             w = _unit_or(x, x0)
-            total += fx
             evals += used
+            if check is not None and not _explains_better(check, n, p, w, x0):
+                w, fx = x0, f(x0)
+                evals += 1
+            total += fx
         weights.append(w)
         policies.append(p.solve(w)[0])
     return Learned(
@@ -295,8 +363,9 @@ def mirl_interaction(
     seed: int = 0,
     init: str = "maxent",
     candidates: Sequence[tuple[str, str]] | None = None,
-    search: str = "best",
+    search: str = "global",
     weights: str = "distance",
+    samples: int = SCREEN_SAMPLES,
 ) -> Learned:
     """mIRL*+Interaction: all patrollers jointly, projections overlaid with candidate equilibria.
 
@@ -307,13 +376,20 @@ def mirl_interaction(
     likelihood of the sightings for the final policies
     (:func:`mirl_learn.evidence.equilibrium_evidence`; it needs policies close to the truth,
     see docs/design-notes.md).
+
+    ``search``: :func:`search_weights` on the joint weights. With ``"global"`` each
+    patroller's block is first screened alone (``samples`` directions, by its mIRL*
+    objective without the interactions L saw: exact and cheap), the joint search starts
+    from the screened blocks, and a patroller keeps its block of the search's end only if
+    its policy explains its sightings better than the start's (as in :func:`mirl_star`).
     """
     if weights not in EQUILIBRIUM_WEIGHTS:
         raise ValueError(f"weights must be one of {list(EQUILIBRIUM_WEIGHTS)}, got {weights!r}")
     t_start = time.perf_counter()
     N = obs.n_patrollers
     K = model.phi.shape[2]
-    pats = [_Patroller(model, obs, n, without_interactions=True) for n in range(N)]
+    alone = [StarObjective(model, obs, n, without_interactions=True) for n in range(N)]
+    pats = [o.patroller for o in alone]
     cands = list(candidates) if candidates is not None else candidate_equilibria(obs)
     E = len(cands)
     B = rollouts_per_candidate * E
@@ -392,8 +468,30 @@ def mirl_interaction(
             total += float(np.sqrt(solved[n][1][0] ** 2 + diff @ diff))
         return total, omega, pis
 
-    x0 = np.concatenate([_initial_weights(model, p, init == "maxent") for p in pats])
-    x, _, used = search_weights(lambda x: evaluate(x)[0], x0, max_evaluations=max_evaluations, search=search)
+    starts_x = [_initial_weights(model, p, init == "maxent") for p in pats]
+    x0 = np.concatenate(starts_x)
+    if search == "global":
+        if samples < 0:
+            raise ValueError(f"samples must be >= 0, got {samples}")
+        blocks_x = [
+            screen(o, xn, sphere_points(K, samples, seed + n))[0] if p.first is not None and samples else xn
+            for n, (o, p, xn) in enumerate(zip(alone, pats, starts_x, strict=True))
+        ]
+        screened = sum(samples + 1 for p in pats if p.first is not None) if samples else 0
+        x, _, used = search_weights(
+            lambda x: evaluate(x)[0], np.concatenate(blocks_x), max_evaluations=max_evaluations, search="best"
+        )
+        used += screened
+        check = SightingCheck(model, obs)
+        kept = []
+        for n, p in enumerate(pats):
+            xn = x[n * K : (n + 1) * K]
+            if p.first is not None and not _explains_better(check, n, p, _unit_or(xn, starts_x[n]), starts_x[n]):
+                xn = starts_x[n]
+            kept.append(xn)
+        x = np.concatenate(kept)
+    else:
+        x, _, used = search_weights(lambda x: evaluate(x)[0], x0, max_evaluations=max_evaluations, search=search)
     value, omega, pis = evaluate(x)
     if weights == "evidence" and E > 1:
         omega = evidence_weights(equilibrium_evidence(model, obs, pis, cands, seed=seed))

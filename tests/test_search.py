@@ -7,10 +7,19 @@ import pytest
 
 import mirl_env
 from mirl_env.world import WorldModel
+from mirl_learn.em import SightingCheck
 from mirl_learn.errors import UsageError
 from mirl_learn.methods import get_method
 from mirl_learn.metrics import policy_agreement
-from mirl_learn.mirl import StarObjective, maxent_fit, mirl_star, search_weights
+from mirl_learn.mirl import (
+    StarObjective,
+    maxent_fit,
+    mirl_interaction,
+    mirl_star,
+    screen,
+    search_weights,
+    sphere_points,
+)
 from mirl_learn.observations import Observations, watch_from_start
 
 
@@ -73,7 +82,7 @@ def test_maxent_is_the_start_of_mirl_star() -> None:
     assert start.method == "maxent"
     assert start.interactions is False
     assert np.allclose(np.linalg.norm(start.weights, axis=1), 1.0)
-    frozen = mirl_star(model, obs, max_evaluations=1)
+    frozen = mirl_star(model, obs, max_evaluations=1, samples=0)
     np.testing.assert_allclose(frozen.weights, start.weights)
     np.testing.assert_array_equal(frozen.policies, start.policies)
     for n in range(len(model.agents)):
@@ -137,3 +146,89 @@ def test_observed_and_expected_features_agree_under_the_true_policy(config: str)
         expected = p.exact_expected(model.true_policy[n])
         band = 4.0 * np.sqrt(expected + 1.0) + 2.0
         assert (np.abs(p.phi_hat - expected) <= band).all(), (model.feature_names, p.phi_hat, expected)
+
+
+def test_sphere_points_cover_the_sphere_and_follow_their_seed() -> None:
+    pts = sphere_points(6, 128, seed=3)
+    assert pts.shape == (128, 6)
+    np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 1.0)
+    np.testing.assert_array_equal(pts, sphere_points(6, 128, seed=3))
+    assert not np.array_equal(pts, sphere_points(6, 128, seed=4))
+    # every orthant's sign in every coordinate, and a mean direction near the centre
+    assert ((pts > 0).mean(axis=0) > 0.35).all()
+    assert ((pts < 0).mean(axis=0) > 0.35).all()
+    assert np.linalg.norm(pts.mean(axis=0)) < 0.2
+
+
+def test_the_screen_keeps_its_start_unless_a_point_is_clearly_better() -> None:
+    x0 = np.array([1.0, 0.0])
+    pts = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    x, fx = screen(lambda x: 1.0 - 1e-5 * x[1], x0, pts)  # better by less than the tolerance
+    np.testing.assert_array_equal(x, x0)
+    assert fx == 1.0
+    x, fx = screen(lambda x: 1.0 - x[1], x0, pts)
+    np.testing.assert_array_equal(x, pts[0])
+    assert fx == 0.0
+
+
+def test_the_global_search_finds_a_basin_the_kept_best_search_cannot_see() -> None:
+    """A plateau around the start and a lower basin on the far side of the sphere: the
+    kept-best search keeps its start, the global search lands in the basin."""
+    c = np.array([-0.6, 0.5, -0.4, 0.3, 0.2, -0.3])
+    c /= np.linalg.norm(c)
+
+    def f(x: np.ndarray) -> float:
+        u = x / max(float(np.linalg.norm(x)), 1e-12)
+        return 1.0 if u @ c < 0.8 else 1.0 - float(u @ c)
+
+    x0 = -c + 0.1
+    _, fx, _ = search_weights(f, x0, max_evaluations=150, search="best")
+    assert fx == 1.0
+    _x, fx, used = search_weights(f, x0, max_evaluations=150, search="global", samples=128, seed=0)
+    assert fx < 0.2
+    assert used <= 150 + 129
+    with pytest.raises(ValueError, match="samples"):
+        search_weights(f, x0, max_evaluations=10, search="global", samples=-1)
+    with pytest.raises(UsageError, match="samples"):
+        get_method("mirl", samples=-2)
+
+
+def test_the_sightings_check_ranks_the_truth_above_the_maxent_start() -> None:
+    """On the v1 hallway at observability 0.43 after 200 steps the true policy explains
+    each patroller's sightings far better than MaxEnt's start (which learns the watched
+    poses only), and a policy that contradicts the seen moves explains them worse still."""
+    model, obs = _watch("hallway-v1", 0.43, 200, seed=0)
+    check = SightingCheck(model, obs)
+    start = maxent_fit(model, obs)
+    for n in range(len(model.agents)):
+        truth = check.log_likelihood(n, model.true_policy[n])
+        assert truth > check.log_likelihood(n, start.policies[n]) + 10.0
+        pairs = obs.policy_pairs(n, without_interactions=True)
+        wrong = model.true_policy[n].copy()
+        wrong[pairs[:, 0]] = (pairs[:, 1] + 1) % model.patroller.next_pose.shape[1]
+        assert check.log_likelihood(n, wrong) < truth - 10.0
+    with pytest.raises(ValueError, match="tremble"):
+        SightingCheck(model, obs, tremble=0.0)
+
+
+@pytest.mark.parametrize("learn", [mirl_star, mirl_interaction], ids=["mirl", "mirl-interaction"])
+def test_the_global_search_never_explains_the_sightings_worse_than_its_start(learn) -> None:
+    """The fit's policies explain each patroller's sightings at least as well as the MaxEnt
+    start's (the check keeps the start otherwise), the fit is repeatable, and on these
+    windows (v1 hallway, observability 0.43, 50 steps, tuning seeds 0-2) it agrees with the
+    true policy better than the start on average, where the kept-best search did worse."""
+    gains = []
+    for seed in range(3):
+        model, obs = _watch("hallway-v1", 0.43, 50, seed)
+        check = SightingCheck(model, obs)
+        start = maxent_fit(model, obs)
+        fit = learn(model, obs)
+        again = learn(model, obs)
+        np.testing.assert_array_equal(fit.policies, again.policies)
+        for n in range(len(model.agents)):
+            assert check.log_likelihood(n, fit.policies[n]) >= check.log_likelihood(n, start.policies[n])
+            gains.append(
+                policy_agreement(fit.policies[n], model.true_policy[n])
+                - policy_agreement(start.policies[n], model.true_policy[n])
+            )
+    assert np.mean(gains) > 0.02

@@ -65,9 +65,10 @@ _Scalar = Annotated[
 #: The types of the shipped methods' options in a spec; another method's options are
 #: checked by name against the method itself and must be scalars (a bool, number, string or null).
 OPTION_TYPES: dict[str, dict[str, Any]] = {
-    "mirl": {"max_evaluations": _Count, "search": _Name},
+    "mirl": {"max_evaluations": _Count, "search": _Name, "samples": _Count, "seed": _Seed},
     "mirl-interaction": {
         "max_evaluations": _Count,
+        "samples": _Count,
         "rollouts_per_candidate": _Count,
         "seed": _Seed,
         "search": _Name,
