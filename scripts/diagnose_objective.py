@@ -12,7 +12,10 @@ noise and scale corrections) is evaluated
 * along Nelder-Mead's search from there (every point it evaluates), and
 * at the true weights,
 
-beside the agreement of each point's greedy policy with the true policy over the poses.
+beside the agreement of each point's greedy policy with the true policy over the poses,
+and the same for the fix: the global search (a quasi-random screen, then the kept-best
+search) and its end checked against the start by the sightings' log-likelihood
+(:class:`mirl_learn.em.SightingCheck`, shown as ``loglik``: higher is better).
 It prints, per fit: the objective and agreement at the start, at the search's end and at
 the truth, and the Spearman rank correlation between objective and agreement over the
 points the search evaluated (negative: a lower objective means a better policy, as it
@@ -31,6 +34,7 @@ import numpy as np
 from scipy import stats
 
 from mirl_env.world import WorldModel, resolve_config, world_model
+from mirl_learn.em import SightingCheck
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.metrics import policy_agreement
 from mirl_learn.mirl import StarObjective, search_weights
@@ -57,6 +61,11 @@ def diagnose(model: WorldModel, obs: Observations, n: int, max_evaluations: int)
     x2, _, _ = search_weights(f, start, max_evaluations=max_evaluations, search="best")
     f2, _, _, pi2 = f.terms(x2)
     ft, z5t, z8t, pit = f.terms(np.asarray(model.true_weights[n]))
+    x3, _, _ = search_weights(f, start, max_evaluations=max_evaluations, search="global", seed=n)
+    f3, _, _, pi3 = f.terms(x3)
+    check = SightingCheck(model, obs)
+    ll0, ll3, llt = (check.log_likelihood(n, q) for q in (pi0, pi3, pit))
+    pi4, f4 = (pi3, f3) if ll3 > ll0 else (pi0, f0)
     values = np.array(points)
     rho = (
         float(stats.spearmanr(values[:, 0], values[:, 1]).statistic)
@@ -69,7 +78,11 @@ def diagnose(model: WorldModel, obs: Observations, n: int, max_evaluations: int)
         "start": {"objective": f0, "agreement": policy_agreement(pi0, truth)},
         "end": {"objective": f1, "agreement": policy_agreement(pi1, truth)},
         "best": {"objective": f2, "agreement": policy_agreement(pi2, truth)},
+        "global": {"objective": f3, "agreement": policy_agreement(pi3, truth), "loglik": ll3},
+        "checked": {"objective": f4, "agreement": policy_agreement(pi4, truth), "loglik": max(ll3, ll0)},
+        "start_loglik": ll0,
         "truth": {
+            "loglik": llt,
             "objective": ft,
             "agreement": policy_agreement(pit, truth),
             "z5": z5t,
@@ -105,15 +118,18 @@ def main() -> int:
     print(f"{args.config}: mIRL*'s objective f (lower is better by its own measure) / agreement with the true policy")
     print(
         f"{'obs':>5s} {'seed':>4s} {'patroller':12s} {'pairs':>5s}  {'MaxEnt start':>15s}  {'paper search':>15s}"
-        f"  {'kept-best':>15s}  {'true weights':>15s} {'rho':>6s}"
+        f"  {'kept-best':>15s}  {'global':>15s}  {'true weights':>15s} {'rho':>6s}"
+        f"  {'loglik: start':>13s} {'global':>7s} {'truth':>7s} {'checked':>7s}"
     )
     for r in rows:
         cells = "  ".join(
-            f"{r[k]['objective']:7.2f} / {r[k]['agreement']:.3f}" for k in ("start", "end", "best", "truth")
+            f"{r[k]['objective']:7.2f} / {r[k]['agreement']:.3f}" for k in ("start", "end", "best", "global", "truth")
         )
-        print(
-            f"{r['observability']:5.2f} {r['seed']:4d} {r['patroller']:12s} {r['pairs']:5d}  {cells} {r['spearman_objective_agreement']:6.2f}"
+        cells += (
+            f" {r['spearman_objective_agreement']:6.2f}  {r['start_loglik']:13.1f} {r['global']['loglik']:7.1f}"
+            f" {r['truth']['loglik']:7.1f} {r['checked']['agreement']:7.3f}"
         )
+        print(f"{r['observability']:5.2f} {r['seed']:4d} {r['patroller']:12s} {r['pairs']:5d}  {cells}")
     n = len(rows)
 
     def agr(key: str) -> float:
@@ -136,6 +152,13 @@ def main() -> int:
         f"objective lowered while agreement fell in {lowered_but_worse}"
     )
     print(f"kept-best search: agreement below its start in {count('best', -1)}, above in {count('best', 1)}")
+    print(
+        f"global search: mean agreement {agr('global'):.3f}, below its start in {count('global', -1)}, above in "
+        f"{count('global', 1)}; checked by the sightings: {agr('checked'):.3f}, below in {count('checked', -1)}, "
+        f"above in {count('checked', 1)}"
+    )
+    truth_likelier = sum(r["truth"]["loglik"] > r["start_loglik"] for r in rows)
+    print(f"the true policy explains the sightings better than the MaxEnt start's in {truth_likelier} of {n}")
     print(f"the true weights score better (lower f) than the MaxEnt start in {truth_better} of {n}")
     if rhos:
         print(

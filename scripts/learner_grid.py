@@ -4,6 +4,7 @@
         [--steps 50 200] [--seeds 100] [--first-seed 2000000] [--methods maxent mirl mirl-interaction mirl-em]
         [--dynamics given estimated] [--max-evaluations N] [--particles 400] [--jobs 1] --out DIR
     .venv/bin/python scripts/learner_grid.py summary DIR [--markdown FILE]
+    .venv/bin/python scripts/learner_grid.py compare BEFORE AFTER --methods M [M ...] [--metrics ...] [--markdown FILE]
 
 ``run``: for each observability, observation time and seed, L watches from S for that many
 steps while it holds still (:func:`mirl_learn.observations.watch_from_start`, the episode
@@ -827,6 +828,62 @@ def cmd_summary(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grid_rows(table: str) -> list[Row]:
+    path = Path(table)
+    if path.is_dir():
+        path = path / CSV_NAME
+    if not path.is_file():
+        raise GridError(f"no grid table at {path}")
+    return read_table(path)[1]
+
+
+def compare_grids(before: list[Row], after: list[Row], methods: Sequence[str], metrics: Sequence[str]) -> str:
+    """Markdown: per cell, dynamics and method, each metric's mean in ``before`` and in
+    ``after`` with the paired t-test over the windows both grids fitted (the same seeds:
+    the same observations), e.g. a method's fits at two commits."""
+    index: dict[tuple[float, int, str, str], dict[int, Row]] = defaultdict(dict)
+    for r in before:
+        index[(float(r["observability"]), int(r["steps"]), r["dynamics"], r["method"])][int(r["seed"])] = r
+    later: dict[tuple[float, int, str, str], dict[int, Row]] = defaultdict(dict)
+    for r in after:
+        later[(float(r["observability"]), int(r["steps"]), r["dynamics"], r["method"])][int(r["seed"])] = r
+    head = "| observability | steps | dynamics | method | pairs | " + " | ".join(
+        f"{m}: before -> after (p)" for m in metrics
+    )
+    lines = [head + " |", "| --- " * (5 + len(metrics)) + "|"]
+    found = False
+    for key in sorted(k for k in later if k[3] in methods and k in index):
+        a_rows, b_rows = index[key], later[key]
+        cells = []
+        n = 0
+        for m in metrics:
+            x = {s: metric(r, m) for s, r in a_rows.items()}
+            y = {s: metric(r, m) for s, r in b_rows.items()}
+            common = [s for s in x if s in y]
+            res = paired(y, x)
+            n = res.n
+            mx = float(np.nanmean([x[s] for s in common])) if common else math.nan
+            my = float(np.nanmean([y[s] for s in common])) if common else math.nan
+            cells.append(f"{_g(mx)} -> {_g(my)} ({_p(res.p_t)})")
+        found = True
+        f, steps, dyn, meth = key
+        lines.append(f"| {_obs_label(f)} | {steps} | {dyn} | {meth} | {n} | " + " | ".join(cells) + " |")
+    if not found:
+        raise GridError(f"the two grids share no cell of the methods {list(methods)}")
+    return "\n".join(lines)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    report = compare_grids(_grid_rows(args.before), _grid_rows(args.after), args.methods, args.metrics)
+    print(report)
+    if args.markdown:
+        try:
+            Path(args.markdown).write_text(report + "\n")
+        except OSError as exc:
+            raise GridError(f"cannot write {args.markdown}: {exc}") from None
+    return 0
+
+
 # --------------------------------------------------------------------------- the CLI
 
 
@@ -860,6 +917,13 @@ def build_parser() -> argparse.ArgumentParser:
     summ.add_argument("table", help="the grid's directory or its grid.csv")
     summ.add_argument("--markdown", default=None, help="also write the report to this file")
     summ.set_defaults(func=cmd_summary)
+    comp = sub.add_parser("compare", help="the same methods in two grids of the same windows, paired")
+    comp.add_argument("before", help="a grid's directory or its grid.csv")
+    comp.add_argument("after", help="another grid of the same windows (e.g. a later commit)")
+    comp.add_argument("--methods", nargs="+", required=True, help="the methods to compare")
+    comp.add_argument("--metrics", nargs="+", default=["agreement_mean", "pred_mean"], help="columns, or pred_mean")
+    comp.add_argument("--markdown", default=None, help="also write the table to this file")
+    comp.set_defaults(func=cmd_compare)
     return parser
 
 

@@ -191,3 +191,29 @@ def test_bad_arguments_exit_with_one_line(
     assert message in err[-1]
     assert not any("Traceback" in line for line in err)
     assert not (tmp_path / "X").exists()
+
+
+def test_compare_pairs_two_grids_of_the_same_windows(
+    grid: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A method fitted into two grids of the same windows: one row per cell and method, with
+    both means and the paired p; methods the grids do not share are an error."""
+    other = tmp_path / "again"
+    assert lg.main(["run", *TINY, "--methods", "mirl", "--out", str(other)]) == 0
+    rows = _rows(other)
+    # rewrite the second grid's agreement so that the expected means are known
+    for r in rows:
+        r["agreement_mean"] = "0.5000"
+    with (other / "grid.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    before = np.mean([float(r["agreement_mean"]) for r in _rows(grid) if r["method"] == "mirl"])
+    md = tmp_path / "compare.md"
+    assert lg.main(["compare", str(grid), str(other), "--methods", "mirl", "--markdown", str(md)]) == 0
+    text = capsys.readouterr().out
+    assert text.strip() == md.read_text().strip()
+    (line,) = [x for x in text.splitlines() if x.startswith("| 0.29 | 20 | given | mirl |")]
+    assert f"| 2 | {before:.3f} -> 0.500 (" in line
+    assert lg.main(["compare", str(grid), str(other), "--methods", "mirl-em"]) == 2
+    assert "share no cell" in capsys.readouterr().err
