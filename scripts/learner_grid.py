@@ -811,23 +811,6 @@ def summarise_grid(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def cmd_summary(args: argparse.Namespace) -> int:
-    path = Path(args.table)
-    if path.is_dir():
-        path = path / CSV_NAME
-    if not path.is_file():
-        raise GridError(f"no grid table at {path}")
-    _, rows = read_table(path)
-    report = summarise_grid(rows)
-    print(report)
-    if args.markdown:
-        try:
-            Path(args.markdown).write_text(report + "\n")
-        except OSError as exc:
-            raise GridError(f"cannot write {args.markdown}: {exc}") from None
-    return 0
-
-
 def _grid_rows(table: str) -> list[Row]:
     path = Path(table)
     if path.is_dir():
@@ -835,6 +818,21 @@ def _grid_rows(table: str) -> list[Row]:
     if not path.is_file():
         raise GridError(f"no grid table at {path}")
     return read_table(path)[1]
+
+
+def _emit(report: str, markdown: str | None) -> int:
+    """Print ``report``, and write it to ``markdown`` too when given."""
+    print(report)
+    if markdown:
+        try:
+            Path(markdown).write_text(report + "\n")
+        except OSError as exc:
+            raise GridError(f"cannot write {markdown}: {exc}") from None
+    return 0
+
+
+def cmd_summary(args: argparse.Namespace) -> int:
+    return _emit(summarise_grid(_grid_rows(args.table)), args.markdown)
 
 
 def compare_grids(before: list[Row], after: list[Row], methods: Sequence[str], metrics: Sequence[str]) -> str:
@@ -875,13 +873,7 @@ def compare_grids(before: list[Row], after: list[Row], methods: Sequence[str], m
 
 def cmd_compare(args: argparse.Namespace) -> int:
     report = compare_grids(_grid_rows(args.before), _grid_rows(args.after), args.methods, args.metrics)
-    print(report)
-    if args.markdown:
-        try:
-            Path(args.markdown).write_text(report + "\n")
-        except OSError as exc:
-            raise GridError(f"cannot write {args.markdown}: {exc}") from None
-    return 0
+    return _emit(report, args.markdown)
 
 
 # --------------------------------------------------------------------------- the CLI
