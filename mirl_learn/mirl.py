@@ -71,12 +71,14 @@ from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
 
 __all__ = [
+    "SCREEN_SAMPLES",
     "SEARCHES",
     "StarObjective",
     "candidate_equilibria",
     "maxent_fit",
     "mirl_interaction",
     "mirl_star",
+    "screen",
     "search_weights",
     "sphere_points",
 ]
