@@ -51,6 +51,7 @@ single run (``"paper"``) and the local kept-best search (``"best"``) stay select
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -224,8 +225,11 @@ SCREEN_SAMPLES = 128
 def sphere_points(dim: int, n: int, seed: int) -> FloatArray:
     """``n`` quasi-random directions on the unit sphere in ``dim`` dimensions, (n, dim):
     a scrambled Sobol sequence (scipy.stats.qmc, scrambled by a Generator of ``seed``)
-    pushed through the normal quantile and normalised, so they cover the sphere evenly."""
-    u = qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed)).random(n)
+    pushed through the normal quantile and normalised, so they cover the sphere evenly
+    (best for ``n`` a power of 2; any ``n`` is taken without scipy's warning about it)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="The balance properties of Sobol", category=UserWarning)
+        u = qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed)).random(n)
     z = ndtri(np.clip(u, 1e-12, 1.0 - 1e-12))
     return np.asarray(z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12), dtype=np.float64)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -158,6 +160,10 @@ def test_sphere_points_cover_the_sphere_and_follow_their_seed() -> None:
     assert ((pts > 0).mean(axis=0) > 0.35).all()
     assert ((pts < 0).mean(axis=0) > 0.35).all()
     assert np.linalg.norm(pts.mean(axis=0)) < 0.2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any sample count, no warning
+        odd = sphere_points(6, 100, seed=3)
+    assert odd.shape == (100, 6)
 
 
 def test_the_screen_keeps_its_start_unless_a_point_is_clearly_better() -> None:
