@@ -387,7 +387,9 @@ def mirl_interaction(
     patroller's block is first screened alone (``samples`` directions, by its mIRL*
     objective without the interactions L saw: exact and cheap), the joint search starts
     from the screened blocks, and a patroller keeps its block of the search's end only if
-    its policy explains its sightings better than the start's (as in :func:`mirl_star`).
+    its policy explains its sightings better than the start's (as in :func:`mirl_star`;
+    the check's chain has no interactions, so a seen interaction's moves cost the start
+    and the end alike).
     """
     if weights not in EQUILIBRIUM_WEIGHTS:
         raise ValueError(f"weights must be one of {list(EQUILIBRIUM_WEIGHTS)}, got {weights!r}")
