@@ -60,8 +60,23 @@ from mirl_learn.maxent import maxent_irl, soft_policy_gradient
 from mirl_learn.mdp import TabularMDP, patroller_mdp
 from mirl_learn.observations import Observations
 from mirl_learn.solvers import _csr_matvec, greedy_policy, soft_value_iteration, value_iteration
+from mirl_learn.sphere import sphere_points
 
-__all__ = ["TREMBLE", "Block", "Chains", "EMFit", "SightingCheck", "Smoothed", "em_fit", "mirl_em", "smooth"]
+__all__ = [
+    "EM_L2",
+    "EM_SCREEN_SAMPLES",
+    "SCREEN_RADIUS",
+    "TREMBLE",
+    "Block",
+    "Chains",
+    "EMFit",
+    "SightingCheck",
+    "Smoothed",
+    "em_fit",
+    "mirl_em",
+    "screen_starts",
+    "smooth",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -234,12 +249,9 @@ class Chains:
             emit[ts, b, y[ts]] = 1.0
         self.emit = emit
 
-    def smooth(self, policies: Sequence[npt.ArrayLike]) -> list[Smoothed]:
-        """Forward-backward under ``policies`` (per block, ``pi[p, a]``, (P, A), the
-        stochastic policy of the free steps). A record the model cannot produce (possible
-        only with ``jump = 0``) has log-likelihood ``-inf`` and undefined posteriors."""
-        T, B, Phi, P, R = self.shape
-        Z0, jump, emit, gates = B * P, self.jump, self.emit, self.gates
+    def _set_policies(self, policies: Sequence[npt.ArrayLike]) -> list[FloatArray]:
+        """Write the policies' executed-move probabilities into the operators."""
+        B = self.shape[1]
         if len(policies) != B:
             raise ValueError(f"need one policy per block ({B}), got {len(policies)}")
         pis = [np.asarray(p, dtype=np.float64) for p in policies]
@@ -248,7 +260,14 @@ class Chains:
         values[self._policy_entries] = executed[self._policy_owner, self._policy_se]
         self.push.data[:] = values[self._push_order]
         self.pull.data[:] = values[self._pull_order]
+        return pis
 
+    def _forward(self) -> tuple[FloatArray, FloatArray]:
+        """The scaled forward pass under the policies set: ``alpha[t, b, phase, p]``,
+        (T+1, B, Phi, P), each (t, b) slice summing to 1, and ``scale[t, b]``, (T+1, B),
+        whose logs sum over t to the blocks' log-likelihoods."""
+        T, B, Phi, P, R = self.shape
+        Z0, jump, emit, gates = B * P, self.jump, self.emit, self.gates
         alpha = np.zeros((T + 1, B, Phi, P))
         scale = np.zeros((T + 1, B))
         stacked = np.empty(self.width)
@@ -271,7 +290,25 @@ class Chains:
                 scale[t + 1] = new.sum(axis=(1, 2))
                 new /= scale[t + 1][:, None, None]
                 a = new
+        return alpha, scale
 
+    def log_likelihood(self, policies: Sequence[npt.ArrayLike]) -> FloatArray:
+        """``log p(y_b)`` of every block under ``policies`` (as :meth:`smooth`'s), (B,):
+        the forward pass only, about half a smoothing's cost."""
+        self._set_policies(policies)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            _, scale = self._forward()
+            return np.asarray(np.log(scale).sum(axis=0), dtype=np.float64)
+
+    def smooth(self, policies: Sequence[npt.ArrayLike]) -> list[Smoothed]:
+        """Forward-backward under ``policies`` (per block, ``pi[p, a]``, (P, A), the
+        stochastic policy of the free steps). A record the model cannot produce (possible
+        only with ``jump = 0``) has log-likelihood ``-inf`` and undefined posteriors."""
+        T, B, Phi, P, R = self.shape
+        Z0, jump, emit, gates = B * P, self.jump, self.emit, self.gates
+        pis = self._set_policies(policies)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            alpha, scale = self._forward()
             beta = np.ones((T + 1, B, Phi, P))
             bprime = np.zeros((T, B, Phi, P))  # emission-weighted, scaled beta of t + 1
             parts = np.empty(self.width)
@@ -417,30 +454,92 @@ def _soft_policy(mdp: TabularMDP, phi: FloatArray, theta: FloatArray) -> FloatAr
     return soft_value_iteration(mdp.with_reward((phi.reshape(S * A, K) @ theta).reshape(S, A))).pi
 
 
+#: EM's ridge penalty: smaller than MaxEnt's (0.1) on the seen pairs, because the soft
+#: policy must be sharp to explain deterministic patrols through long occlusions.
+EM_L2 = 0.01
+#: Directions :func:`em_fit` screens for its start beside the MaxEnt fit.
+EM_SCREEN_SAMPLES = 32
+#: The screened starts' norm, in units of the MaxEnt start's (at least 1): the soft policy
+#: of a reward at the start's own scale is too flat to explain deterministic patrols.
+SCREEN_RADIUS = 2.0
+
+
+def screen_starts(
+    model: WorldModel,
+    obs: Observations,
+    mdps: Sequence[TabularMDP],
+    theta: FloatArray,
+    *,
+    samples: int,
+    seed: int,
+    l2: float,
+    jump: float,
+) -> FloatArray:
+    """Each seen patroller's best start among ``theta[n]`` and ``samples`` quasi-random
+    directions (:func:`~mirl_learn.sphere.sphere_points` of ``seed``) at
+    :data:`SCREEN_RADIUS` times its norm (at least 1), by the penalised log-likelihood of
+    its sightings on its chain without interactions (the forward pass only, all candidates
+    batched in one :class:`Chains`); ``theta[n]`` is kept unless a point is better by 1e-3,
+    relative."""
+    N, K = theta.shape
+    phi = model.phi
+    dirs = sphere_points(K, samples, seed)
+    seen = [n for n in range(N) if obs.first_seen(n) is not None]
+    points = []
+    for n in seen:
+        r = max(float(np.linalg.norm(theta[n])), 1.0)
+        points.append(np.concatenate([theta[n][None], SCREEN_RADIUS * r * dirs]))
+    if not seen:
+        return theta
+    C = len(points[0])
+    blocks = [Block(obs.sightings[n]) for n in seen for _ in range(C)]
+    chains = Chains(model.patroller.next_pose, model.model_noise, obs.observed_states, blocks, jump=jump)
+    pis = [_soft_policy(mdps[n], phi, x) for n, pts in zip(seen, points, strict=True) for x in pts]
+    ll = chains.log_likelihood(pis).reshape(len(seen), C)
+    out = theta.copy()
+    for i, n in enumerate(seen):
+        score = ll[i] - 0.5 * l2 * (points[i] ** 2).sum(axis=1)
+        j = int(np.argmax(score))
+        if score[j] > score[0] + 1e-3 * max(1.0, abs(score[0])):
+            out[n] = points[i][j]
+    return out
+
+
 def em_fit(
     model: WorldModel,
     obs: Observations,
     *,
     max_iter: int = 20,
     tol: float = 1e-2,
-    l2: float = 0.1,
+    l2: float = EM_L2,
     jump: float = 1e-4,
-    m_iter: int = 5,
+    m_iter: int = 10,
     candidates: Sequence[tuple[str, str]] | None = None,
+    samples: int = EM_SCREEN_SAMPLES,
+    seed: int = 0,
 ) -> EMFit:
     """Fit every patroller's weights by EM on the sightings (module docstring).
 
     Args:
         max_iter: EM iterations at most.
         tol: stop when an iteration gains less than this (nats, penalised log-likelihood).
-        l2: ridge penalty on the weights (as :func:`~mirl_learn.maxent.maxent_irl`'s).
+        l2: ridge penalty on the weights, in EM's objective and in the MaxEnt fit it starts
+            from (:data:`EM_L2`, a tenth of the ``maxent`` method's).
         jump: the probability of an unexplained step (:func:`smooth`).
         m_iter: L-BFGS iterations per M-step (a partial M-step still never lowers the
             likelihood: generalised EM).
         candidates: the candidate profiles (default :func:`~mirl_learn.mirl.candidate_equilibria`).
+        samples: directions screened for the start (:data:`EM_SCREEN_SAMPLES`; 0 starts
+            from the MaxEnt fit itself). EM climbs the likelihood from wherever it starts,
+            and from the MaxEnt fit of the seen pairs it often climbs to a lower peak than
+            from the truth; the screen keeps the start that explains each patroller's
+            sightings best.
+        seed: the screen's quasi-random directions.
     """
     if max_iter < 0 or m_iter < 1:
         raise ValueError(f"need max_iter >= 0 and m_iter >= 1, got {max_iter} and {m_iter}")
+    if samples < 0:
+        raise ValueError(f"samples must be >= 0, got {samples}")
     t_start = time.perf_counter()
     N, T = obs.n_patrollers, obs.n_steps
     pat = model.patroller
@@ -464,6 +563,8 @@ def em_fit(
         if obs.first_seen(n) is None:
             notes.append(f"{model.agents[n]} was never seen: EM learns only from where it was not")
     plain = [Block(obs.sightings[n]) for n in range(N)]
+    if samples:
+        theta = screen_starts(model, obs, mdps, theta, samples=samples, seed=seed, l2=l2, jump=jump)
     if interacting and cands:
         # hazards from each partner's pose marginal without interactions, fixed for the fit
         pis = [_soft_policy(mdps[n], phi, theta[n]) for n in range(N)]

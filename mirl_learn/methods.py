@@ -151,6 +151,10 @@ class RandomStart(SubjectPolicy):
 def _check_search(options: dict[str, Any]) -> None:
     if "search" in options and options["search"] not in SEARCHES:
         raise UsageError(f"search must be one of {list(SEARCHES)}, got {options['search']!r}")
+    _check_samples(options)
+
+
+def _check_samples(options: dict[str, Any]) -> None:
     samples = options.get("samples", 0)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
         raise UsageError(f"samples must be a whole number >= 0, got {samples!r}")
@@ -204,11 +208,16 @@ class MIRLEM(PlanningPolicy):
     """mirl-em: EM over what L did not see (:func:`~mirl_learn.em.em_fit`): forward-backward
     on each patroller's pose chain through the occluded stretches, the interaction's
     equilibrium a latent variable over the candidates, MaxEnt M-steps (L-BFGS, exact
-    gradient) on the expected counts; started from ``maxent``."""
+    gradient) on the expected counts; started from the best of ``maxent`` and ``samples``
+    screened directions by the sightings' likelihood."""
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_iter", "tol", "l2", "jump", "m_iter"]
+        return ["max_iter", "tol", "l2", "jump", "m_iter", "samples", "seed"]
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        _check_samples(options)
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_em(model, obs, **self.options)

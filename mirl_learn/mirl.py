@@ -51,14 +51,12 @@ single run (``"paper"``) and the local kept-best search (``"best"``) stay select
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import minimize
-from scipy.special import logsumexp, ndtri
-from scipy.stats import qmc
+from scipy.special import logsumexp
 
 from mirl_env.world import WorldModel
 from mirl_learn.em import SightingCheck
@@ -70,6 +68,7 @@ from mirl_learn.mdp import patroller_mdp
 from mirl_learn.observations import Observations, identifiable_actions
 from mirl_learn.projection import simulate
 from mirl_learn.solvers import policy_iteration, state_visitation
+from mirl_learn.sphere import sphere_points
 
 __all__ = [
     "SCREEN_SAMPLES",
@@ -222,18 +221,6 @@ SEARCHES = ("global", "best", "paper")
 SCREEN_SAMPLES = 128
 
 
-def sphere_points(dim: int, n: int, seed: int) -> FloatArray:
-    """``n`` quasi-random directions on the unit sphere in ``dim`` dimensions, (n, dim):
-    a scrambled Sobol sequence (scipy.stats.qmc, scrambled by a Generator of ``seed``)
-    pushed through the normal quantile and normalised, so they cover the sphere evenly
-    (best for ``n`` a power of 2; any ``n`` is taken without scipy's warning about it)."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="The balance properties of Sobol", category=UserWarning)
-        u = qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed)).random(n)
-    z = ndtri(np.clip(u, 1e-12, 1.0 - 1e-12))
-    return np.asarray(z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12), dtype=np.float64)
-
-
 def screen(f: Callable[[FloatArray], float], x0: FloatArray, points: FloatArray) -> tuple[FloatArray, float]:
     """The best of ``x0`` and ``points`` (rows) by ``f``: ``(x, f(x))``; ``x0`` is kept
     unless a point is better by Nelder-Mead's tolerance (1e-3, relative)."""
@@ -280,7 +267,7 @@ def search_weights(
     if search == "global":
         if samples < 0:
             raise ValueError(f"samples must be >= 0, got {samples}")
-        x1, _ = screen(f, x0, sphere_points(len(x0), samples, seed) if samples else np.zeros((0, len(x0))))
+        x1, _ = screen(f, x0, sphere_points(len(x0), samples, seed))
         x, fx, used = search_weights(f, x1, max_evaluations=max_evaluations, search="best")
         return x, fx, used + samples + 1
     options = {"xatol": 1e-3, "fatol": 1e-3}

@@ -8,7 +8,8 @@ import pytest
 
 from mirl_env.config import load_config
 from mirl_env.world import world_model
-from mirl_learn.em import Block, em_fit, smooth
+from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, screen_starts, smooth
+from mirl_learn.errors import UsageError
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
 from mirl_learn.methods import get_method
@@ -172,16 +173,19 @@ def test_em_never_lowers_the_likelihood(hallway, observability: float, steps: in
     np.testing.assert_allclose(np.linalg.norm(learned.weights, axis=1), 1.0)
 
 
-def test_with_every_step_seen_and_no_noise_em_is_maxent() -> None:
+@pytest.mark.parametrize("l2", [EM_L2, 0.1])
+def test_with_every_step_seen_and_no_noise_em_is_maxent(l2: float) -> None:
+    """Every pose seen, noise-free moves: the sightings' likelihood is MaxEnt's on the
+    pairs, so its fit (at the same penalty) both wins the start's screen and is EM's end."""
     cfg = load_config("hallway-v1").with_overrides(patrollers__success=1.0, interactions=False)
     model = world_model(cfg)
     obs = watch_from_start(model, 1.0, 60, 3)
-    fit = em_fit(model, obs, jump=0.0, max_iter=5)
+    fit = em_fit(model, obs, jump=0.0, max_iter=5, l2=l2)
     assert fit.converged
     assert fit.iterations <= 2
     for n in range(len(model.agents)):
         pairs = obs.policy_pairs(n, without_interactions=False)
-        ref = maxent_irl(patroller_mdp(model, n), model.phi, pairs)
+        ref = maxent_irl(patroller_mdp(model, n), model.phi, pairs, l2=l2)
         np.testing.assert_allclose(fit.theta[n], ref.weights, atol=1e-4)
         np.testing.assert_array_equal(fit.learned.policies[n], ref.policy)
     assert not fit.learned.interactions
@@ -209,3 +213,71 @@ def test_em_gains_on_its_start_where_l_sees_little(hallway) -> None:
             float((em.policies == hallway.true_policy).mean() - (start.policies == hallway.true_policy).mean())
         )
     assert min(gains) > 0.02, gains
+
+
+def test_the_forward_pass_alone_gives_the_smoothings_likelihoods(hallway) -> None:
+    """``Chains.log_likelihood`` (the start's screen) is ``smooth``'s log p(y), block by
+    block, interactions and jumps included."""
+    obs = watch_from_start(hallway, 0.29, 60, 4)
+    rng = np.random.default_rng(0)
+    P, A = hallway.patroller.next_pose.shape
+    T = obs.n_steps
+    macros = ((1, 1, 0),)
+    blocks = [
+        Block(obs.sightings[0]),
+        Block(obs.sightings[1], macros, np.full((1, T, P), 0.05)),
+        Block(obs.sightings[1]),
+    ]
+    chains = Chains(hallway.patroller.next_pose, hallway.model_noise, obs.observed_states, blocks, cooldown=2)
+    pis = [rng.dirichlet(np.ones(A), size=P) for _ in blocks]
+    ll = chains.log_likelihood(pis)
+    assert ll.shape == (3,)
+    np.testing.assert_allclose(ll, [s.log_likelihood for s in chains.smooth(pis)], rtol=1e-12)
+    assert ll[1] != pytest.approx(ll[2])  # the interaction's macro is in the chain
+
+
+@pytest.mark.parametrize(("observability", "steps", "seed"), [(0.14, 200, 2), (0.29, 50, 7)])
+def test_the_screened_start_explains_the_sightings_at_least_as_well(hallway, observability, steps, seed) -> None:
+    obs = watch_from_start(hallway, observability, steps, seed)
+    mdps = [patroller_mdp(hallway, n) for n in range(2)]
+    start = np.array(
+        [
+            maxent_irl(mdps[n], hallway.phi, obs.policy_pairs(n, without_interactions=True), l2=EM_L2).weights
+            for n in range(2)
+        ]
+    )
+    kw = {"l2": EM_L2, "jump": 1e-4}
+    chosen = screen_starts(hallway, obs, mdps, start, samples=32, seed=0, **kw)
+    again = screen_starts(hallway, obs, mdps, start, samples=32, seed=0, **kw)
+    np.testing.assert_array_equal(chosen, again)  # deterministic under its seed
+    blocks = [Block(obs.sightings[n]) for n in range(2)]
+    chains = Chains(hallway.patroller.next_pose, hallway.model_noise, obs.observed_states, blocks)
+
+    def score(theta):
+        ll = chains.log_likelihood([_soft_policy(mdps[n], hallway.phi, theta[n]) for n in range(2)])
+        return ll - 0.5 * EM_L2 * (theta**2).sum(axis=1)
+
+    assert np.all(score(chosen) >= score(start))
+    assert np.any(score(chosen) > score(start) + 1.0)  # here the screen does find better starts
+    np.testing.assert_array_equal(screen_starts(hallway, obs, mdps, start, samples=0, seed=0, **kw), start)
+
+
+def test_the_screen_lifts_em_where_l_sees_little(hallway) -> None:
+    """At observability 0.14 after 200 steps EM from the MaxEnt fit stalls on a lower peak
+    than EM from the screened start on these (tuning) seeds: higher likelihood, and
+    policies that agree with the truth on more poses."""
+    for seed in (2, 12):
+        obs = watch_from_start(hallway, 0.14, 200, seed)
+        plain, screened = em_fit(hallway, obs, samples=0), em_fit(hallway, obs)
+        assert screened.trace[-1] > plain.trace[-1] + 1.0, (seed, plain.trace[-1], screened.trace[-1])
+        gain = (screened.learned.policies == hallway.true_policy).mean() - (
+            plain.learned.policies == hallway.true_policy
+        ).mean()
+        assert gain > 0.02, (seed, gain)
+
+
+def test_mirl_em_checks_its_screen_options(hallway) -> None:
+    with pytest.raises(UsageError, match="samples"):
+        get_method("mirl-em", samples=-1)
+    with pytest.raises(ValueError, match="samples"):
+        em_fit(hallway, watch_from_start(hallway, 1.0, 5, 0), samples=-1)

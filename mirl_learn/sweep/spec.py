@@ -74,7 +74,15 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "search": _Name,
         "weights": _Name,
     },
-    "mirl-em": {"max_iter": _Count, "tol": _Positive, "l2": _Positive, "jump": _Probability, "m_iter": _Count},
+    "mirl-em": {
+        "max_iter": _Count,
+        "tol": _Positive,
+        "l2": _Positive,
+        "jump": _Probability,
+        "m_iter": _Count,
+        "samples": _Count,
+        "seed": _Seed,
+    },
     "rl": {"model": _Name, "deterministic": StrictBool, "watch_learner": _Name},
 }
 
