@@ -34,11 +34,13 @@ from mirl_env.world import WorldModel, world_model
 from mirl_learn.mirl import maxent_fit
 from mirl_learn.observations import Observations, identifiable_actions
 
-__all__ = ["FAILURES", "NoiseEstimate", "estimate_noise", "estimated_model"]
+__all__ = ["FAILURES", "SUCCESS_GRID", "NoiseEstimate", "estimate_noise", "estimated_model", "with_noise"]
 
 #: What a failed action may do (``mirl_env.model.action_noise``'s ``failure``).
 FAILURES = ("stall", "uniform")
-_GRID = np.round(np.arange(0.50, 0.995, 0.01), 2)
+#: The success probabilities an estimate chooses from.
+SUCCESS_GRID = np.round(np.arange(0.50, 0.995, 0.01), 2)
+_GRID = SUCCESS_GRID
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,11 @@ def estimated_model(
         if found is None:
             break
         estimate = found
-        cfg = model.config.with_overrides(patrollers__model={"success": found.success, "failure": found.failure})
-        current = world_model(cfg)
+        current = with_noise(model, found.success, found.failure)
     return current, estimate
+
+
+def with_noise(model: WorldModel, success: float, failure: str) -> WorldModel:
+    """``model`` with L's noise model of the patrollers (``patrollers.model``) set to
+    (``success``, ``failure``); the world itself unchanged."""
+    return world_model(model.config.with_overrides(patrollers__model={"success": success, "failure": failure}))

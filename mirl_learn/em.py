@@ -37,15 +37,18 @@ L-BFGS from the current weights) on those counts: ``max sum n[s, a] log pi_theta
 l2 / 2 |theta|^2``. Each M-step raises that, so the penalised log-likelihood never
 decreases (Dempster, Laird and Rubin 1977; tests/test_em.py checks the trace).
 
-It starts from the MaxEnt fit on the observed pairs (the ``maxent`` method). With every
-step seen and noise-free moves, the counts are the observed pairs and EM is that fit.
+**The start** (:func:`screen_starts`): EM climbs to the peak nearest its start, so each
+patroller starts from the best, by the likelihood of its sightings, of the MaxEnt fit on
+its observed pairs (at EM's ridge, :data:`EM_L2`) and :data:`EM_SCREEN_SAMPLES`
+quasi-random directions at :data:`SCREEN_RADIUS` times that fit's norm. With every step
+seen and noise-free moves, the counts are the observed pairs and EM is that MaxEnt fit.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +56,7 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
+from mirl_env.model import action_noise
 from mirl_env.world import WorldModel
 from mirl_learn.games import candidate_equilibria
 from mirl_learn.learned import Learned
@@ -65,6 +69,7 @@ from mirl_learn.sphere import sphere_points
 __all__ = [
     "EM_L2",
     "EM_SCREEN_SAMPLES",
+    "NOISE",
     "SCREEN_RADIUS",
     "TREMBLE",
     "Block",
@@ -74,6 +79,7 @@ __all__ = [
     "Smoothed",
     "em_fit",
     "mirl_em",
+    "noise_step",
     "screen_starts",
     "smooth",
 ]
@@ -108,6 +114,8 @@ class Smoothed:
     Attributes:
         log_likelihood: ``log p(y)`` of the block's sightings.
         counts: ``n[s, a]``, (P, A): expected intended actions at the steps the policy acted.
+        moves: ``m[a, e]``, (A, A): expected (intended, executed) actions at those steps, what
+            a noise model is fitted to.
         pose: ``P(s_t = p | y)``, (T+1, P).
         free: ``P(s_t = p, free | y)``, (T+1, P): the pose marginal in phase 0 (where a new
             interaction may start).
@@ -117,6 +125,7 @@ class Smoothed:
     counts: FloatArray
     pose: FloatArray
     free: FloatArray
+    moves: FloatArray
 
 
 def _layout(blocks: Sequence[Block], cooldown: int) -> tuple[int, list[list[tuple[int, int, int, int]]]]:
@@ -340,12 +349,14 @@ class Chains:
                 Y = x.T @ bprime[:, b, dst, :]  # (P, P): sum_t x_t(s) bprime_t(s')
                 H += np.take_along_axis(Y, nxt, axis=1)
             counts = (1.0 - jump) * pis[b] * (H @ M.T)
+            moves = (1.0 - jump) * np.einsum("sa,ae,se->ae", pis[b], M, H)
             out.append(
                 Smoothed(
                     log_likelihood=float(loglik[b]),
                     counts=counts,
                     pose=post[:, b].sum(axis=1),
                     free=post[:, b, 0, :],
+                    moves=moves,
                 )
             )
         return out
@@ -428,6 +439,9 @@ class EMFit:
         log_likelihood: ``log p(y | theta)`` of the final weights.
         iterations: M-steps run.
         converged: whether the last M-step gained less than ``tol``.
+        moves: ``m[a, e]``, (A, A): the final E-step's expected (intended, executed)
+            actions, seen or not (what :func:`noise_step` fits a noise model to).
+        model: the world model of the fit: the one given, or with the noise EM chose.
     """
 
     learned: Learned
@@ -436,6 +450,8 @@ class EMFit:
     log_likelihood: float
     iterations: int
     converged: bool
+    moves: FloatArray
+    model: WorldModel
 
 
 @dataclass(frozen=True)
@@ -447,6 +463,7 @@ class _Point:
     penalised: float
     weights: FloatArray
     counts: list[FloatArray]
+    moves: FloatArray
 
 
 def _soft_policy(mdp: TabularMDP, phi: FloatArray, theta: FloatArray) -> FloatArray:
@@ -457,6 +474,8 @@ def _soft_policy(mdp: TabularMDP, phi: FloatArray, theta: FloatArray) -> FloatAr
 #: EM's ridge penalty: smaller than MaxEnt's (0.1) on the seen pairs, because the soft
 #: policy must be sharp to explain deterministic patrols through long occlusions.
 EM_L2 = 0.01
+#: What :func:`em_fit`'s ``noise`` may be.
+NOISE = ("given", "em")
 #: Directions :func:`em_fit` screens for its start beside the MaxEnt fit.
 EM_SCREEN_SAMPLES = 32
 #: The screened starts' norm, in units of the MaxEnt start's (at least 1): the soft policy
@@ -517,6 +536,7 @@ def em_fit(
     candidates: Sequence[tuple[str, str]] | None = None,
     samples: int = EM_SCREEN_SAMPLES,
     seed: int = 0,
+    noise: str = "given",
 ) -> EMFit:
     """Fit every patroller's weights by EM on the sightings (module docstring).
 
@@ -535,7 +555,32 @@ def em_fit(
             from the truth; the screen keeps the start that explains each patroller's
             sightings best.
         seed: the screen's quasi-random directions.
+        noise: ``"given"``: L's noise model of the patrollers is ``model``'s, fixed;
+            ``"em"``: re-estimated within EM (:func:`_with_noise_rounds`).
     """
+    if noise not in NOISE:
+        raise ValueError(f"noise must be one of {list(NOISE)}, got {noise!r}")
+    options: dict[str, object] = {"max_iter": max_iter, "tol": tol, "l2": l2, "jump": jump, "m_iter": m_iter}
+    options |= {"candidates": candidates, "samples": samples, "seed": seed}
+    if noise == "em":
+        return _with_noise_rounds(model, obs, options)
+    return _em(model, obs, **options)  # type: ignore[arg-type]
+
+
+def _em(
+    model: WorldModel,
+    obs: Observations,
+    *,
+    max_iter: int,
+    tol: float,
+    l2: float,
+    jump: float,
+    m_iter: int,
+    candidates: Sequence[tuple[str, str]] | None,
+    samples: int,
+    seed: int,
+) -> EMFit:
+    """:func:`em_fit` under ``model``'s noise."""
     if max_iter < 0 or m_iter < 1:
         raise ValueError(f"need max_iter >= 0 and m_iter >= 1, got {max_iter} and {m_iter}")
     if samples < 0:
@@ -613,9 +658,11 @@ def em_fit(
         share = np.zeros(len(blocks))  # each chain's posterior weight
         np.add.at(share, chain_of, w[:, None])
         counts = [np.zeros(phi.shape[:2]) for _ in range(N)]
+        moves = np.zeros((M.shape[0], M.shape[0]))
         for b, n in enumerate(owners):
             counts[n] += share[b] * sm[b].counts
-        return _Point(th, total, total - 0.5 * l2 * float((th**2).sum()), w, counts)
+            moves += share[b] * sm[b].moves
+        return _Point(th, total, total - 0.5 * l2 * float((th**2).sum()), w, counts, moves)
 
     evaluations = 0
 
@@ -669,7 +716,70 @@ def em_fit(
         method="mirl-em",
         notes=notes,
     )
-    return EMFit(learned, theta.copy(), trace, float(ll), iterations, converged)
+    return EMFit(learned, theta.copy(), trace, float(ll), iterations, converged, cur.moves, model)
+
+
+def noise_step(moves: npt.ArrayLike, *, failures: Sequence[str] | None = None, eps: float = 1e-6) -> tuple[float, str]:
+    """The noise model's M-step: the (``success``, ``failure``) on the estimate's grid
+    (:data:`~mirl_learn.dynamics.SUCCESS_GRID`; ``failures`` default
+    :data:`~mirl_learn.dynamics.FAILURES`) that maximises ``sum m[a, e] log M_eps[a, e]``
+    for the expected moves ``m`` (A, A), ``M_eps = (1 - eps) M + eps / A`` (``eps`` only
+    keeps the logs finite: the moves are posterior expectations, not a greedy policy's
+    guesses as in :func:`~mirl_learn.dynamics.estimate_noise`)."""
+    from mirl_learn.dynamics import FAILURES, SUCCESS_GRID  # here: dynamics imports mirl, which imports em
+
+    m = np.asarray(moves, dtype=np.float64)
+    A = m.shape[0]
+    best: tuple[float, float, str] | None = None
+    for failure in FAILURES if failures is None else failures:
+        for p in SUCCESS_GRID:
+            M = (1.0 - eps) * action_noise(float(p), A, failure=failure) + eps / A
+            value = float((m * np.log(M)).sum())
+            if best is None or value > best[0]:
+                best = (value, float(p), failure)
+    if best is None:
+        raise ValueError("no failure model to choose from")
+    return best[1], best[2]
+
+
+def _with_noise_rounds(model: WorldModel, obs: Observations, options: dict[str, object], rounds: int = 3) -> EMFit:
+    """EM with the noise's success probability as a parameter too (expectation-conditional
+    maximisation). What a failure does, and a first success probability, come from the
+    consecutive sightings (:func:`~mirl_learn.dynamics.estimated_model`); then, at most
+    ``rounds`` times: the success probability that best explains the E-step's expected
+    moves (:func:`noise_step` within that failure model: the occluded steps count,
+    weighted by their posterior), a refit under it, kept only if the sightings' likelihood
+    ``log p(y | theta, noise)`` rose. The policy depends on the noise (the patrollers plan
+    with it), so the noise step alone does not guarantee the rise: the refit and the
+    comparison do. Without a seen move it is :func:`em_fit` under ``model``'s noise."""
+    from mirl_learn.dynamics import estimated_model, with_noise  # here: dynamics imports mirl, which imports em
+
+    t0 = time.perf_counter()
+    current, est = estimated_model(model, obs)
+    fit = _em(current, obs, **options)  # type: ignore[arg-type]
+    if est is None:
+        notes = ["EM kept the noise model it was told: L saw no patroller move"]
+        return replace(fit, learned=replace(fit.learned, notes=[*fit.learned.notes, *notes]))
+    success, failure = est.success, est.failure
+    for _ in range(rounds):
+        step, _ = noise_step(fit.moves, failures=(failure,))
+        if step == success:
+            break
+        refit = _em(with_noise(model, step, failure), obs, **options)  # type: ignore[arg-type]
+        if not refit.log_likelihood > fit.log_likelihood:
+            break
+        fit, success = refit, step
+    notes = [
+        f"EM re-estimated the patrollers' noise: success {success:.2f}, failure {failure} "
+        f"(the consecutive sightings alone: {est.success:.2f})"
+    ]
+    learned = replace(
+        fit.learned,
+        noise=(success, failure),
+        seconds=time.perf_counter() - t0,
+        notes=[*fit.learned.notes, *notes],
+    )
+    return replace(fit, learned=learned)
 
 
 def mirl_em(model: WorldModel, obs: Observations, **options: object) -> Learned:

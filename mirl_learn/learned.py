@@ -27,6 +27,10 @@ class Learned:
         seconds: wall time of the fit.
         method: the learner's name (``"mirl"``, ``"mirl-interaction"``, ...).
         notes: anything the user should know (a patroller never seen, ...).
+        noise: ``(success, failure)``, the patrollers' noise model the learner ended with
+            when it re-estimated it (``mirl-em`` with ``noise: em``): the model to project
+            the patrollers with (:func:`mirl_learn.dynamics.with_noise`); None when the
+            learner kept the model it was given.
     """
 
     policies: npt.NDArray[np.int64]
@@ -39,6 +43,7 @@ class Learned:
     seconds: float = 0.0
     method: str = ""
     notes: list[str] = field(default_factory=list)
+    noise: tuple[float, str] | None = None
 
     @property
     def equilibrium(self) -> tuple[str, str] | None:

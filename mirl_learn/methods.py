@@ -34,7 +34,7 @@ import numpy as np
 from mirl_env.constants import Action
 from mirl_env.world import WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
-from mirl_learn.em import mirl_em
+from mirl_learn.em import NOISE, mirl_em
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
 from mirl_learn.mirl import EQUILIBRIUM_WEIGHTS, SEARCHES, maxent_fit, mirl_interaction, mirl_star
@@ -209,15 +209,18 @@ class MIRLEM(PlanningPolicy):
     on each patroller's pose chain through the occluded stretches, the interaction's
     equilibrium a latent variable over the candidates, MaxEnt M-steps (L-BFGS, exact
     gradient) on the expected counts; started from the best of ``maxent`` and ``samples``
-    screened directions by the sightings' likelihood."""
+    screened directions by the sightings' likelihood; ``noise: em`` re-estimates the
+    patrollers' noise model within EM (the planner then projects with it)."""
 
     @classmethod
     def option_names(cls) -> list[str]:
-        return ["max_iter", "tol", "l2", "jump", "m_iter", "samples", "seed"]
+        return ["max_iter", "tol", "l2", "jump", "m_iter", "samples", "seed", "noise"]
 
     def __init__(self, **options: Any):
         super().__init__(**options)
         _check_samples(options)
+        if "noise" in options and options["noise"] not in NOISE:
+            raise UsageError(f"noise must be one of {list(NOISE)}, got {options['noise']!r}")
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
         return mirl_em(model, obs, **self.options)

@@ -31,7 +31,7 @@ import numpy.typing as npt
 from mirl_env.constants import Action
 from mirl_env.model import Motion
 from mirl_env.world import WorldModel
-from mirl_learn.dynamics import estimated_model
+from mirl_learn.dynamics import estimated_model, with_noise
 from mirl_learn.learned import Learned
 from mirl_learn.observations import Observations, from_sightings
 from mirl_learn.planner import Plan, RoutePlan, plan, plan_routes, watch_from_poses
@@ -176,6 +176,8 @@ class PlanningPolicy(SubjectPolicy):
                     f"failure {est.failure} (from {est.pairs} moves)"
                 )
             self.learned = self.learn(self.patrol_model, obs)
+            if self.learned.noise is not None:  # the learner re-estimated the noise (mirl-em, noise: em)
+                self.patrol_model = with_noise(model, *self.learned.noise)
             self.learned_at = t
             self.rounds += 1
         self.learn_seconds += time.perf_counter() - t0

@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/learner_grid.py run [--config hallway-v1] [--observability 0.14 0.29 0.43 1.0]
         [--steps 50 200] [--seeds 100] [--first-seed 2000000] [--methods maxent mirl mirl-interaction mirl-em]
-        [--dynamics given estimated] [--max-evaluations N] [--particles 400] [--jobs 1] --out DIR
+        [--dynamics given estimated] [--max-evaluations N] [--option METHOD:KEY=VALUE ...]
+        [--particles 400] [--jobs 1] --out DIR
     .venv/bin/python scripts/learner_grid.py summary DIR [--markdown FILE]
     .venv/bin/python scripts/learner_grid.py compare BEFORE AFTER --methods M [M ...] [--metrics ...] [--markdown FILE]
 
@@ -48,6 +49,12 @@ same observations and joins the pairs). A directory of another config is refused
 fit's randomness comes from its own key), only the timings do, and on a shared machine
 they are only comparable within one ``--jobs``.
 
+``--option METHOD:KEY=VALUE`` passes a method's option to every fit of it (e.g.
+``mirl-em:noise=em``, EM re-estimating the noise model; a learner that ends with its own
+noise model forecasts with it). The options are recorded in ``grid.json``; the rows are
+keyed by method, so a grid of other options needs its own ``--out`` (``compare`` pairs
+the two).
+
 ``summary``: per cell (observability x steps), for each method and dynamics, the mean
 agreement with its 95% t interval, the equilibrium identification rate (Wilson interval)
 and mean entropy with and without a seen interaction, the mean prediction at +1 and +10,
@@ -85,7 +92,7 @@ import numpy.typing as npt
 
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
-from mirl_learn.dynamics import estimated_model
+from mirl_learn.dynamics import estimated_model, with_noise
 from mirl_learn.learned import Learned
 from mirl_learn.methods import available_methods, get_method
 from mirl_learn.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement, wilson
@@ -279,6 +286,8 @@ def run_window(w: Window, settings: Settings) -> list[Row]:
             else:
                 row |= {"est_failure": "told", "est_pairs": "0"}
         learned, fit_s = fit(model_L, method, obs, settings.method_options.get(method, {}))
+        if learned.noise is not None:  # the learner re-estimated the noise: it forecasts with its own
+            model_L = with_noise(model_L, *learned.noise)
         agree = [policy_agreement(learned.policies[n], model.true_policy[n]) for n in range(len(agents))]
         if obs.observed_states.any():
             agree_seen = [
@@ -423,14 +432,41 @@ def choose_methods(requested: list[str] | None) -> tuple[list[str], list[str]]:
     return chosen, notes
 
 
-def method_options(methods: list[str], max_evaluations: int | None) -> dict[str, dict[str, Any]]:
-    """Each method's options: ``max_evaluations`` for those that take it."""
+def parse_options(items: Sequence[str] | None, methods: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """``--option METHOD:KEY=VALUE`` items as options per method, VALUE read as JSON when it
+    parses (``10``, ``0.5``, ``true``) and as a string otherwise (``em``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items or []:
+        method, sep, rest = item.partition(":")
+        key, eq, text = rest.partition("=")
+        if not sep or not eq or not method or not key:
+            raise GridError(f"--option {item!r}: expected METHOD:KEY=VALUE, e.g. mirl-em:noise=em")
+        if method not in methods:
+            raise GridError(f"--option {item!r}: method {method!r} is not one the grid fits ({', '.join(methods)})")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.setdefault(method, {})[key] = value
+    return out
+
+
+def method_options(
+    methods: list[str], max_evaluations: int | None, extra: dict[str, dict[str, Any]] | None = None
+) -> dict[str, dict[str, Any]]:
+    """Each method's options: ``max_evaluations`` for those that take it, then ``extra``
+    (:func:`parse_options`), each checked by making the method with them."""
     out: dict[str, dict[str, Any]] = {}
     for m in methods:
         opts: dict[str, Any] = {}
         cls = type(get_method(m))
         if max_evaluations is not None and "max_evaluations" in cls.option_names():
             opts["max_evaluations"] = max_evaluations
+        opts |= (extra or {}).get(m, {})
+        try:
+            get_method(m, **opts)
+        except ValueError as exc:
+            raise GridError(f"method {m!r} with options {opts}: {exc}") from None
         out[m] = opts
     return out
 
@@ -467,6 +503,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         raise GridError(f"config {args.config!r}: {exc}") from None
     methods, notes = choose_methods(args.methods)
+    options = method_options(methods, args.max_evaluations, parse_options(args.option, methods))
     for n in notes:
         print(f"learner_grid: {n}", file=sys.stderr)
     dynamics = list(dict.fromkeys(args.dynamics))
@@ -549,7 +586,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         config=args.config,
         config_name=config,
         particles=args.particles,
-        method_options=method_options(methods, args.max_evaluations),
+        method_options=options,
     )
     order = _order(methods)
     from tqdm import tqdm
@@ -898,6 +935,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--dynamics", nargs="+", choices=DYNAMICS, default=list(DYNAMICS))
     run.add_argument("--max-evaluations", type=int, default=None, help="for the methods that take it (default: theirs)")
+    run.add_argument(
+        "--option",
+        action="append",
+        metavar="METHOD:KEY=VALUE",
+        help="a method's option, e.g. mirl-em:noise=em (repeatable; rows already in the table are not "
+        "refitted, so give a grid of other options its own --out)",
+    )
     run.add_argument(
         "--particles", type=int, default=400, help="particles of the prediction's filter (the planner's default)"
     )

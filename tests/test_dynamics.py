@@ -80,3 +80,23 @@ def test_the_dynamics_setting_is_checked() -> None:
     assert SubjectSettings().dynamics == "given"
     with pytest.raises(UsageError, match="dynamics must be one of"):
         SubjectSettings(dynamics="learned")
+
+
+def test_a_trial_with_mirl_em_re_estimating_the_noise_projects_with_its_estimate() -> None:
+    """``mirl-em`` with ``noise: em`` on the misspecified hallway, the dynamics given: the
+    planner's model of the patrollers becomes the stalling one EM found."""
+    from mirl_env.world import PatrolWorld, resolve_config, world_model
+    from mirl_learn.methods import get_method
+    from mirl_learn.subject import SubjectDriver, SubjectSettings
+
+    model = world_model(resolve_config(None, "hallway-v2-misspecified", observability=1.0))
+    policy = get_method("mirl-em", noise="em")
+    driver = SubjectDriver(model, policy, rng=np.random.default_rng(0), settings=SubjectSettings(observe_steps=80))
+    world = PatrolWorld(model, observability=1.0)
+    world.reset(np.random.default_rng(3))
+    for _ in range(82):
+        world.step(None, driver(world))
+    noise = policy.patrol_model.model_noise  # type: ignore[attr-defined]
+    np.testing.assert_allclose(noise, action_noise(noise[0, 0], failure="stall"))
+    assert abs(noise[0, 0] - 0.9) <= 0.06
+    assert any("re-estimated the patrollers' noise" in n for n in policy.report().notes)

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from mirl_env.config import load_config
+from mirl_env.model import action_noise
 from mirl_env.world import world_model
-from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, screen_starts, smooth
+from mirl_learn.dynamics import estimated_model
+from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, noise_step, screen_starts, smooth
 from mirl_learn.errors import UsageError
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
@@ -281,3 +283,40 @@ def test_mirl_em_checks_its_screen_options(hallway) -> None:
         get_method("mirl-em", samples=-1)
     with pytest.raises(ValueError, match="samples"):
         em_fit(hallway, watch_from_start(hallway, 1.0, 5, 0), samples=-1)
+
+
+@pytest.mark.parametrize(("success", "failure"), [(0.9, "stall"), (0.67, "uniform"), (0.75, "stall")])
+def test_the_noise_step_recovers_the_noise_of_expected_moves(success: float, failure: str) -> None:
+    intended = np.array([40.0, 25.0, 25.0, 5.0, 30.0])  # how often each action was intended
+    moves = intended[:, None] * action_noise(success, failure=failure)
+    assert noise_step(moves) == (pytest.approx(success), failure)
+    assert noise_step(moves, failures=("uniform",))[1] == "uniform"
+    with pytest.raises(ValueError, match="no failure model"):
+        noise_step(moves, failures=())
+
+
+def test_em_re_estimates_a_wrong_noise_model_from_the_sightings() -> None:
+    """L told the paper's uniform 0.67 about robots that stall at 0.9 (the misspecified
+    hallway): with ``noise: em`` EM ends with a stalling model near 0.9, the sightings are
+    likelier under it than under the told one and at least as likely as under the
+    consecutive sightings' estimate alone, and the fit's model is that one; with the noise
+    given it keeps 0.67."""
+    model = world_model(load_config("hallway-v2-misspecified"))
+    assert model.model_noise[0, 0] == pytest.approx(0.67)
+    for seed in (0, 1):
+        obs = watch_from_start(model, 0.43, 200, seed)
+        given, em = em_fit(model, obs), em_fit(model, obs, noise="em")
+        assert given.learned.noise is None
+        assert given.model is model
+        assert em.learned.noise is not None
+        success, failure = em.learned.noise
+        assert failure == "stall"
+        assert abs(success - 0.9) <= 0.06, em.learned.noise
+        np.testing.assert_allclose(em.model.model_noise, action_noise(success, failure="stall"))
+        assert em.log_likelihood > given.log_likelihood + 10.0
+        assert em.log_likelihood >= em_fit(estimated_model(model, obs)[0], obs).log_likelihood
+        assert any("re-estimated the patrollers' noise" in n for n in em.learned.notes)
+    with pytest.raises(ValueError, match="noise must be one of"):
+        em_fit(model, obs, noise="learned")
+    with pytest.raises(UsageError, match="noise must be one of"):
+        get_method("mirl-em", noise="learned")

@@ -150,6 +150,23 @@ def test_summary_of_the_aims_with_mirl_em(grid: Path, tmp_path: Path, capsys: py
     assert "fits in at most 1 s" in text
 
 
+def test_options_reach_the_fits(tmp_path: Path) -> None:
+    """``--option`` values are read as JSON where they parse, recorded in grid.json, and
+    change the fits (mirl with no screen is another search than the default's)."""
+    assert lg.parse_options(["mirl-em:noise=em", "mirl:samples=4", "mirl:seed=2"], ["mirl", "mirl-em"]) == {
+        "mirl-em": {"noise": "em"},
+        "mirl": {"samples": 4, "seed": 2},
+    }
+    out = tmp_path / "g"
+    assert lg.main(["run", *TINY, "--methods", "mirl", "--option", "mirl:search=paper", "--out", str(out)]) == 0
+    meta = json.loads((out / "grid.json").read_text())
+    assert "mirl:search=paper" in json.dumps(meta)
+    default = tmp_path / "d"
+    assert lg.main(["run", *TINY, "--methods", "mirl", "--out", str(default)]) == 0
+    a, b = _rows(out), _rows(default)
+    assert [r["evaluations"] for r in a] != [r["evaluations"] for r in b]
+
+
 def test_default_methods_drop_the_unregistered() -> None:
     chosen, notes = lg.choose_methods(None)
     known = available_methods()
@@ -176,6 +193,10 @@ def test_another_config_is_refused(grid: Path, tmp_path: Path, capsys: pytest.Ca
         (["run", "--methods", "no-such-learner", "--out", "X"], "unknown method(s) 'no-such-learner'"),
         (["run", "--methods", "random", "--out", "X"], "learns no model"),
         (["run", "--config", "no-such-config", "--methods", "maxent", "--out", "X"], "config 'no-such-config'"),
+        (["run", "--methods", "maxent", "--option", "maxent", "--out", "X"], "expected METHOD:KEY=VALUE"),
+        (["run", "--methods", "maxent", "--option", "mirl:samples=3", "--out", "X"], "not one the grid fits"),
+        (["run", "--methods", "mirl-em", "--option", "mirl-em:noise=learned", "--out", "X"], "noise must be one of"),
+        (["run", "--methods", "mirl", "--option", "mirl:init=zero", "--out", "X"], "has no options ['init']"),
         (["summary", "MISSING"], "no grid table"),
         (["summary", "BAD"], "is not a learner grid table"),
     ],

@@ -82,6 +82,7 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "m_iter": _Count,
         "samples": _Count,
         "seed": _Seed,
+        "noise": _Name,
     },
     "rl": {"model": _Name, "deterministic": StrictBool, "watch_learner": _Name},
 }

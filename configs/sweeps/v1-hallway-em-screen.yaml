@@ -1,0 +1,12 @@
+# mIRL-EM with its screened start (session 9; the default since) on the episodes of
+# v1-hallway-react (same root seed and point), so that its rows pair with that sweep's
+# mIRL-EM from the MaxEnt start, known-policy and the clairvoyant bound, and with
+# v1-hallway-global's mIRL* and mIRL*+Interaction.
+name: v1-hallway-em-screen
+root_seed: 2026
+runs_per_point: 200
+factors:
+  config: [hallway-v1]
+  method: [mirl-em]
+  observability: [1.0]
+  observe_steps: [100]
