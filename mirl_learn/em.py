@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -56,7 +56,6 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
-from mirl_env.model import action_noise
 from mirl_env.world import WorldModel
 from mirl_learn.games import candidate_equilibria
 from mirl_learn.learned import Learned
@@ -69,7 +68,6 @@ from mirl_learn.sphere import sphere_points
 __all__ = [
     "EM_L2",
     "EM_SCREEN_SAMPLES",
-    "NOISE",
     "SCREEN_RADIUS",
     "TREMBLE",
     "Block",
@@ -79,7 +77,6 @@ __all__ = [
     "Smoothed",
     "em_fit",
     "mirl_em",
-    "noise_step",
     "screen_starts",
     "smooth",
 ]
@@ -440,7 +437,8 @@ class EMFit:
         iterations: M-steps run.
         converged: whether the last M-step gained less than ``tol``.
         moves: ``m[a, e]``, (A, A): the final E-step's expected (intended, executed)
-            actions, seen or not (what :func:`noise_step` fits a noise model to).
+            actions, seen or not (what :func:`~mirl_learn.dynamics.noise_step` fits a noise
+            model to).
         model: the world model of the fit: the one given, or with the noise EM chose.
     """
 
@@ -474,8 +472,6 @@ def _soft_policy(mdp: TabularMDP, phi: FloatArray, theta: FloatArray) -> FloatAr
 #: EM's ridge penalty: smaller than MaxEnt's (0.1) on the seen pairs, because the soft
 #: policy must be sharp to explain deterministic patrols through long occlusions.
 EM_L2 = 0.01
-#: What :func:`em_fit`'s ``noise`` may be.
-NOISE = ("given", "em")
 #: Directions :func:`em_fit` screens for its start beside the MaxEnt fit.
 EM_SCREEN_SAMPLES = 32
 #: The screened starts' norm, in units of the MaxEnt start's (at least 1): the soft policy
@@ -536,7 +532,6 @@ def em_fit(
     candidates: Sequence[tuple[str, str]] | None = None,
     samples: int = EM_SCREEN_SAMPLES,
     seed: int = 0,
-    noise: str = "given",
 ) -> EMFit:
     """Fit every patroller's weights by EM on the sightings (module docstring).
 
@@ -555,32 +550,10 @@ def em_fit(
             from the truth; the screen keeps the start that explains each patroller's
             sightings best.
         seed: the screen's quasi-random directions.
-        noise: ``"given"``: L's noise model of the patrollers is ``model``'s, fixed;
-            ``"em"``: re-estimated within EM (:func:`_with_noise_rounds`).
+
+    L's noise model of the patrollers is ``model``'s, fixed; to re-estimate it within EM,
+    :func:`mirl_learn.dynamics.em_with_noise`.
     """
-    if noise not in NOISE:
-        raise ValueError(f"noise must be one of {list(NOISE)}, got {noise!r}")
-    options: dict[str, object] = {"max_iter": max_iter, "tol": tol, "l2": l2, "jump": jump, "m_iter": m_iter}
-    options |= {"candidates": candidates, "samples": samples, "seed": seed}
-    if noise == "em":
-        return _with_noise_rounds(model, obs, options)
-    return _em(model, obs, **options)  # type: ignore[arg-type]
-
-
-def _em(
-    model: WorldModel,
-    obs: Observations,
-    *,
-    max_iter: int,
-    tol: float,
-    l2: float,
-    jump: float,
-    m_iter: int,
-    candidates: Sequence[tuple[str, str]] | None,
-    samples: int,
-    seed: int,
-) -> EMFit:
-    """:func:`em_fit` under ``model``'s noise."""
     if max_iter < 0 or m_iter < 1:
         raise ValueError(f"need max_iter >= 0 and m_iter >= 1, got {max_iter} and {m_iter}")
     if samples < 0:
@@ -717,69 +690,6 @@ def _em(
         notes=notes,
     )
     return EMFit(learned, theta.copy(), trace, float(ll), iterations, converged, cur.moves, model)
-
-
-def noise_step(moves: npt.ArrayLike, *, failures: Sequence[str] | None = None, eps: float = 1e-6) -> tuple[float, str]:
-    """The noise model's M-step: the (``success``, ``failure``) on the estimate's grid
-    (:data:`~mirl_learn.dynamics.SUCCESS_GRID`; ``failures`` default
-    :data:`~mirl_learn.dynamics.FAILURES`) that maximises ``sum m[a, e] log M_eps[a, e]``
-    for the expected moves ``m`` (A, A), ``M_eps = (1 - eps) M + eps / A`` (``eps`` only
-    keeps the logs finite: the moves are posterior expectations, not a greedy policy's
-    guesses as in :func:`~mirl_learn.dynamics.estimate_noise`)."""
-    from mirl_learn.dynamics import FAILURES, SUCCESS_GRID  # here: dynamics imports mirl, which imports em
-
-    m = np.asarray(moves, dtype=np.float64)
-    A = m.shape[0]
-    best: tuple[float, float, str] | None = None
-    for failure in FAILURES if failures is None else failures:
-        for p in SUCCESS_GRID:
-            M = (1.0 - eps) * action_noise(float(p), A, failure=failure) + eps / A
-            value = float((m * np.log(M)).sum())
-            if best is None or value > best[0]:
-                best = (value, float(p), failure)
-    if best is None:
-        raise ValueError("no failure model to choose from")
-    return best[1], best[2]
-
-
-def _with_noise_rounds(model: WorldModel, obs: Observations, options: dict[str, object], rounds: int = 3) -> EMFit:
-    """EM with the noise's success probability as a parameter too (expectation-conditional
-    maximisation). What a failure does, and a first success probability, come from the
-    consecutive sightings (:func:`~mirl_learn.dynamics.estimated_model`); then, at most
-    ``rounds`` times: the success probability that best explains the E-step's expected
-    moves (:func:`noise_step` within that failure model: the occluded steps count,
-    weighted by their posterior), a refit under it, kept only if the sightings' likelihood
-    ``log p(y | theta, noise)`` rose. The policy depends on the noise (the patrollers plan
-    with it), so the noise step alone does not guarantee the rise: the refit and the
-    comparison do. Without a seen move it is :func:`em_fit` under ``model``'s noise."""
-    from mirl_learn.dynamics import estimated_model, with_noise  # here: dynamics imports mirl, which imports em
-
-    t0 = time.perf_counter()
-    current, est = estimated_model(model, obs)
-    fit = _em(current, obs, **options)  # type: ignore[arg-type]
-    if est is None:
-        notes = ["EM kept the noise model it was told: L saw no patroller move"]
-        return replace(fit, learned=replace(fit.learned, notes=[*fit.learned.notes, *notes]))
-    success, failure = est.success, est.failure
-    for _ in range(rounds):
-        step, _ = noise_step(fit.moves, failures=(failure,))
-        if step == success:
-            break
-        refit = _em(with_noise(model, step, failure), obs, **options)  # type: ignore[arg-type]
-        if not refit.log_likelihood > fit.log_likelihood:
-            break
-        fit, success = refit, step
-    notes = [
-        f"EM re-estimated the patrollers' noise: success {success:.2f}, failure {failure} "
-        f"(the consecutive sightings alone: {est.success:.2f})"
-    ]
-    learned = replace(
-        fit.learned,
-        noise=(success, failure),
-        seconds=time.perf_counter() - t0,
-        notes=[*fit.learned.notes, *notes],
-    )
-    return replace(fit, learned=learned)
 
 
 def mirl_em(model: WorldModel, obs: Observations, **options: object) -> Learned:

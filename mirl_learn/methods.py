@@ -34,7 +34,8 @@ import numpy as np
 from mirl_env.constants import Action
 from mirl_env.world import WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture, Route, undetected_route
-from mirl_learn.em import NOISE, mirl_em
+from mirl_learn.dynamics import NOISE, em_with_noise
+from mirl_learn.em import mirl_em
 from mirl_learn.errors import UsageError
 from mirl_learn.learned import Learned
 from mirl_learn.mirl import EQUILIBRIUM_WEIGHTS, SEARCHES, maxent_fit, mirl_interaction, mirl_star
@@ -223,7 +224,10 @@ class MIRLEM(PlanningPolicy):
             raise UsageError(f"noise must be one of {list(NOISE)}, got {options['noise']!r}")
 
     def learn(self, model: WorldModel, obs: Observations) -> Learned:
-        return mirl_em(model, obs, **self.options)
+        options = dict(self.options)
+        if options.pop("noise", "given") == "em":
+            return em_with_noise(model, obs, **options).learned
+        return mirl_em(model, obs, **options)
 
 
 @register_method("clairvoyant")

@@ -9,8 +9,8 @@ import pytest
 from mirl_env.config import load_config
 from mirl_env.model import action_noise
 from mirl_env.world import world_model
-from mirl_learn.dynamics import estimated_model
-from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, noise_step, screen_starts, smooth
+from mirl_learn.dynamics import em_with_noise, estimated_model, noise_step
+from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, screen_starts, smooth
 from mirl_learn.errors import UsageError
 from mirl_learn.maxent import maxent_irl
 from mirl_learn.mdp import patroller_mdp
@@ -305,7 +305,7 @@ def test_em_re_estimates_a_wrong_noise_model_from_the_sightings() -> None:
     assert model.model_noise[0, 0] == pytest.approx(0.67)
     for seed in (0, 1):
         obs = watch_from_start(model, 0.43, 200, seed)
-        given, em = em_fit(model, obs), em_fit(model, obs, noise="em")
+        given, em = em_fit(model, obs), em_with_noise(model, obs)
         assert given.learned.noise is None
         assert given.model is model
         assert em.learned.noise is not None
@@ -316,7 +316,7 @@ def test_em_re_estimates_a_wrong_noise_model_from_the_sightings() -> None:
         assert em.log_likelihood > given.log_likelihood + 10.0
         assert em.log_likelihood >= em_fit(estimated_model(model, obs)[0], obs).log_likelihood
         assert any("re-estimated the patrollers' noise" in n for n in em.learned.notes)
-    with pytest.raises(ValueError, match="noise must be one of"):
-        em_fit(model, obs, noise="learned")
+    with pytest.raises(ValueError, match="rounds"):
+        em_with_noise(model, obs, rounds=-1)
     with pytest.raises(UsageError, match="noise must be one of"):
         get_method("mirl-em", noise="learned")
