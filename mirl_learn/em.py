@@ -490,22 +490,24 @@ def screen_starts(
     l2: float,
     jump: float,
 ) -> FloatArray:
-    """Each seen patroller's best start among ``theta[n]`` and ``samples`` quasi-random
-    directions (:func:`~mirl_learn.sphere.sphere_points` of ``seed``) at
-    :data:`SCREEN_RADIUS` times its norm (at least 1), by the penalised log-likelihood of
-    its sightings on its chain without interactions (the forward pass only, all candidates
-    batched in one :class:`Chains`); ``theta[n]`` is kept unless a point is better by 1e-3,
-    relative."""
+    """EM's starts, ``theta[n, k]`` (N, K): each seen patroller's best among its start
+    ``theta[n]`` (the MaxEnt fit) and ``samples`` quasi-random directions
+    (:func:`~mirl_learn.sphere.sphere_points` of ``seed``) at :data:`SCREEN_RADIUS` times
+    the start's norm (at least 1), by the penalised log-likelihood (ridge ``l2``) of its
+    sightings on its chain without interactions (the forward pass only, all candidates
+    batched in one :class:`Chains` with unexplained steps of probability ``jump``);
+    ``theta[n]`` is kept unless a point is better by 1e-3, relative, and a patroller never
+    seen keeps its row. ``mdps``: the patrollers' MDPs, one each."""
     N, K = theta.shape
     phi = model.phi
-    dirs = sphere_points(K, samples, seed)
     seen = [n for n in range(N) if obs.first_seen(n) is not None]
+    if not seen:
+        return theta
+    dirs = sphere_points(K, samples, seed)
     points = []
     for n in seen:
         r = max(float(np.linalg.norm(theta[n])), 1.0)
         points.append(np.concatenate([theta[n][None], SCREEN_RADIUS * r * dirs]))
-    if not seen:
-        return theta
     C = len(points[0])
     blocks = [Block(obs.sightings[n]) for n in seen for _ in range(C)]
     chains = Chains(model.patroller.next_pose, model.model_noise, obs.observed_states, blocks, jump=jump)
