@@ -59,7 +59,6 @@ FAILURES = ("stall", "uniform")
 NOISE = ("given", "em")
 #: The success probabilities an estimate chooses from.
 SUCCESS_GRID = np.round(np.arange(0.50, 0.995, 0.01), 2)
-_GRID = SUCCESS_GRID
 
 
 @dataclass(frozen=True)
@@ -103,16 +102,16 @@ def estimate_noise(
     table: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]] = {}
     best: tuple[float, str, float] | None = None
     for failure in FAILURES:
-        ll = np.empty(len(_GRID))
-        for i, p in enumerate(_GRID):
+        ll = np.empty(len(SUCCESS_GRID))
+        for i, p in enumerate(SUCCESS_GRID):
             M = (1.0 - eps) * action_noise(float(p), failure=failure) + eps / A  # (A, A)
             num = M[intended, executed]
             den = (M[intended] * told[pose]).sum(axis=1)
             ll[i] = float(np.log(num / den).sum())
-        table[failure] = (_GRID.astype(np.float64), ll)
+        table[failure] = (SUCCESS_GRID.astype(np.float64), ll)
         k = int(np.argmax(ll))
         if best is None or ll[k] > best[0]:
-            best = (float(ll[k]), failure, float(_GRID[k]))
+            best = (float(ll[k]), failure, float(SUCCESS_GRID[k]))
     assert best is not None
     return NoiseEstimate(success=best[2], failure=best[1], log_likelihood=best[0], pairs=len(data), table=table)
 
