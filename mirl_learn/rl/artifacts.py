@@ -12,17 +12,22 @@ An agent is only valid in the world it was trained for (the observation vector m
 something else on another map, at another observability or time scale):
 :func:`check_compatible` refuses any other.
 
-``model.zip`` is untrusted input: stable-baselines3 stores what JSON cannot hold in its
-``data`` entry as cloudpickle bytes, which run code when unpickled. :func:`load_model`
-never unpickles them: it puts its own object in the place of every such entry (SB3's
-``custom_objects``) and refuses a file with one it does not know. The weights (``*.pth``)
-are read by torch with ``weights_only=True``.
+``model.zip`` is untrusted input (a model downloaded from someone else): stable-baselines3
+stores what JSON cannot hold in its ``data`` entry as cloudpickle bytes, which run code when
+unpickled. :func:`load_model` never unpickles them. It reads the archive once
+(:func:`read_archive`, which refuses a zip that could be read two ways: repeated or
+unexpected member names, bytes outside the members, encrypted or oddly compressed members),
+checks its ``data`` entry, puts its own object in the place of every pickled entry (SB3's
+``custom_objects``, refusing a file with one it does not know), and hands SB3 an archive
+rebuilt in memory from the checked members with the pickled bytes dropped. The weights
+(``*.pth``) are read by torch with ``weights_only=True``.
 """
 
 from __future__ import annotations
 
 import collections
 import importlib
+import io
 import json
 import math
 import pickle
@@ -48,6 +53,7 @@ __all__ = [
     "check_env_id",
     "identity",
     "load_model",
+    "read_archive",
     "read_env_json",
     "require",
     "versions",
@@ -125,23 +131,82 @@ def check_compatible(meta: dict[str, Any], ident: dict[str, Any], out_dir: Path,
 
 
 def read_env_json(out_dir: str | Path) -> dict[str, Any]:
-    """The ``env.json`` of a training directory; FileNotFoundError / UsageError saying what is wrong."""
+    """The ``env.json`` of a training directory; FileNotFoundError / UsageError saying what is wrong.
+
+    Every field the loaders read is checked for its type (a model directory is untrusted
+    input): ``env_id`` must be one of mirl's ids, ``algo`` one of :data:`ALGOS`, the world's
+    identity plain values, ``env_kwargs`` and ``wrappers`` objects of the expected shape.
+    """
     out = Path(out_dir)
     path = out / ENV_JSON
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file; is {out} a directory written by `mirl train-rl`?")
+        what = "not a regular file" if path.exists() else "no such file"
+        raise FileNotFoundError(f"{path}: {what}; is {out} a directory written by `mirl train-rl`?")
+    if path.stat().st_size > MAX_DATA_BYTES:
+        raise UsageError(f"{path}: larger than {MAX_DATA_BYTES} bytes; not an env.json of `mirl train-rl`")
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{path}: not valid JSON ({exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise UsageError(f"{path}: not valid JSON ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(meta, dict):
+        raise UsageError(f"{path}: not a {ENV_JSON_FORMAT} file (expected a JSON object)")
     missing = [
         k for k in ("format", "env_id", "algo", "map", "map_hash", "observability", "max_steps") if k not in meta
     ]
     if missing or meta.get("format") != ENV_JSON_FORMAT:
         raise UsageError(f"{path}: not a {ENV_JSON_FORMAT} file (missing {missing or ['format']})")
+    _check_env_json(path, meta)
     if not (out / MODEL_ZIP).is_file():
         raise FileNotFoundError(f"{out / MODEL_ZIP}: no such file (env.json without a model)")
     return dict(meta)
+
+
+def _check_env_json(path: Path, meta: dict[str, Any]) -> None:
+    """UsageError naming the field of ``meta`` (an env.json at ``path``) whose type is wrong."""
+
+    def bad(field: str, want: str) -> UsageError:
+        got: Any = meta
+        for part in field.split("."):
+            got = got.get(part) if isinstance(got, dict) else None
+        return UsageError(f"{path}: {field} must be {want}, got {json.dumps(got)[:80]}")
+
+    def is_int(v: Any, low: int = 1, high: int = 10**9) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and low <= v <= high
+
+    for key in ("env_id", "algo", "map", "map_hash"):
+        if not isinstance(meta[key], str):
+            raise bad(key, "a string")
+    try:
+        check_env_id(meta["env_id"])
+    except UsageError as exc:
+        raise UsageError(f"{path}: env_id: {exc}") from None
+    if meta["algo"] not in ALGOS:
+        raise bad("algo", f"one of {', '.join(ALGOS)}")
+    obs = meta["observability"]
+    if obs is not None and not (
+        isinstance(obs, int | float) and not isinstance(obs, bool) and math.isfinite(obs) and 0 < obs <= 1
+    ):
+        raise bad("observability", "null or a number in (0, 1]")
+    if not is_int(meta["max_steps"]):
+        raise bad("max_steps", "a positive integer")
+    if not isinstance(meta.get("env_kwargs", {}), dict):
+        raise bad("env_kwargs", "an object")
+    wrappers = meta.get("wrappers")
+    if wrappers is None:
+        return
+    if not isinstance(wrappers, dict):
+        raise bad("wrappers", "null or an object")
+    for key in ("reward", "shaping", "stack", "curriculum", "watch"):
+        if not isinstance(wrappers.get(key), dict | None):
+            raise bad(f"wrappers.{key}", "null or an object")
+    stack = wrappers.get("stack") or {}
+    for key in ("frames", "stride"):
+        if key in stack and not is_int(stack[key], 1, 1024):
+            raise bad(f"wrappers.stack.{key}", "an integer from 1 to 1024")
+    watch = wrappers.get("watch") or {}
+    for key in ("horizon", "depth"):
+        if watch and not is_int(watch.get(key), 1, 100_000):
+            raise bad(f"wrappers.watch.{key}", "a positive integer")
 
 
 def versions() -> dict[str, str]:
@@ -183,26 +248,85 @@ PICKLED_ENTRIES = (
 )
 
 
-def _model_data(path: Path) -> dict[str, Any]:
-    """The ``data`` entry of a model.zip as plain JSON (nothing unpickled), size-checked."""
+#: The members a stable-baselines3 model.zip of our algorithms holds; :func:`read_archive`
+#: refuses any other name (SB3 would torch-load any ``*.pth`` it finds).
+ARCHIVE_MEMBERS = (
+    "data",
+    "pytorch_variables.pth",
+    "policy.pth",
+    "policy.optimizer.pth",
+    "_stable_baselines3_version",
+    "system_info.txt",
+)
+#: The largest model.zip read (its members are capped by :data:`MAX_MEMBER_BYTES` too).
+MAX_ARCHIVE_BYTES = 2 * MAX_MEMBER_BYTES
+_EOCD = b"PK\x05\x06"  # a zip's end-of-central-directory signature
+_EOCD_SIZE = 22
+
+
+def read_archive(path: Path) -> dict[str, bytes]:
+    """The members of a model.zip by name, read once and only if the file says one thing.
+
+    A zip can say two things: two members of one name (zipfile and SB3 read the last, a
+    check by iteration sees the first), bytes before the first member or after the end
+    record (a second archive, or one hidden in a comment), a name that differs between the
+    central directory and a member's own header, a name that is a path. Each is refused
+    (UsageError), as are encrypted members, compression other than stored and deflate, and
+    members or files beyond the size caps. What SB3 then loads is rebuilt from these bytes
+    (:func:`load_model`), so it reads exactly what was checked here.
+    """
+    if not path.is_file():
+        what = "no such file" if not path.exists() else "not a regular file"
+        raise UsageError(f"{path}: {what}")
+    size = path.stat().st_size
+    if size > MAX_ARCHIVE_BYTES:
+        raise UsageError(f"{path}: {size} bytes (a model.zip has at most {MAX_ARCHIVE_BYTES})")
+    raw = path.read_bytes()
+    if len(raw) < _EOCD_SIZE or raw[-_EOCD_SIZE : -_EOCD_SIZE + 4] != _EOCD:
+        raise UsageError(f"{path}: not a readable zip file (it does not end with one zip end record and no comment)")
     try:
-        with zipfile.ZipFile(path) as archive:
+        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
             infos = archive.infolist()
-            big = [i.filename for i in infos if i.file_size > MAX_MEMBER_BYTES]
-            if big:
-                raise UsageError(f"{path}: members {big} are larger than {MAX_MEMBER_BYTES} bytes")
-            info = next((i for i in infos if i.filename == "data"), None)
-            if info is None:
+            names = [i.filename for i in infos]
+            repeated = sorted({n for n in names if names.count(n) > 1})
+            if repeated:
+                raise UsageError(f"{path}: members {repeated} appear more than once; refusing an ambiguous archive")
+            unknown = sorted(n for n in names if n not in ARCHIVE_MEMBERS)
+            if unknown:
+                raise UsageError(
+                    f"{path}: unexpected members {[n[:80] for n in unknown[:5]]}; "
+                    f"a stable-baselines3 model holds only {', '.join(ARCHIVE_MEMBERS)}"
+                )
+            if "data" not in names:
                 raise UsageError(f"{path}: no 'data' entry; not a stable-baselines3 model")
-            if info.file_size > MAX_DATA_BYTES:
-                raise UsageError(f"{path}: its 'data' entry has {info.file_size} bytes (at most {MAX_DATA_BYTES})")
-            raw = archive.read(info)
-    except (zipfile.BadZipFile, OSError) as exc:
+            if min((i.header_offset for i in infos), default=0) != 0 or archive.comment:
+                raise UsageError(f"{path}: bytes before its first member or a comment after it; refusing it")
+            members: dict[str, bytes] = {}
+            for info in infos:
+                if info.flag_bits & 0x1:
+                    raise UsageError(f"{path}: member {info.filename!r} is encrypted")
+                if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                    raise UsageError(f"{path}: member {info.filename!r} uses compression {info.compress_type}")
+                cap = MAX_DATA_BYTES if info.filename == "data" else MAX_MEMBER_BYTES
+                if info.file_size > cap:
+                    raise UsageError(f"{path}: member {info.filename!r} has {info.file_size} bytes (at most {cap})")
+                members[info.filename] = archive.read(info)  # checks the member's own header name and CRC
+            end = max(i.header_offset for i in infos)
+            if archive.start_dir < end:
+                raise UsageError(f"{path}: its central directory overlaps its members; refusing it")
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, ValueError, OSError, EOFError) as exc:
+        if isinstance(exc, UsageError):
+            raise
         raise UsageError(f"{path}: not a readable zip file ({exc})") from None
+    return members
+
+
+def _model_data(path: Path, raw: bytes) -> dict[str, Any]:
+    """The ``data`` entry of a model.zip (``raw``, its bytes) as plain JSON; nothing unpickled."""
     try:
         data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{path}: its 'data' entry is not JSON ({exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise UsageError(f"{path}: its 'data' entry is not JSON ({type(exc).__name__}: {str(exc)[:200]})") from None
     if not isinstance(data, dict):
         raise UsageError(f"{path}: its 'data' entry is not a JSON object")
     return data
@@ -240,7 +364,8 @@ def load_model(
     """
     cls = algo_class(algo)
     path = Path(out_dir) / MODEL_ZIP
-    data = _model_data(path)
+    members = read_archive(path)
+    data = _model_data(path, members["data"])
     pickled = sorted(k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v)
     unknown = [k for k in pickled if k not in PICKLED_ENTRIES]
     if unknown or "env" in data:
@@ -268,8 +393,16 @@ def load_model(
         "ep_success_buffer": collections.deque(maxlen=100),
     }
     custom = {k: replacements[k] for k in pickled}
+    # What SB3 reads is rebuilt from the members checked above, with every pickled entry's
+    # bytes dropped: even an entry SB3 failed to replace would have nothing to unpickle.
+    members["data"] = json.dumps({k: (None if k in custom else v) for k, v in data.items()}).encode()
+    rebuilt = io.BytesIO()
+    with zipfile.ZipFile(rebuilt, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    rebuilt.seek(0)
     try:
-        return cls.load(path, device=device, custom_objects=custom)
+        return cls.load(rebuilt, device=device, custom_objects=custom)
     except (ValueError, KeyError, RuntimeError, AssertionError, zipfile.BadZipFile, pickle.UnpicklingError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UsageError(f"{path}: not a {algo} model for this env ({type(exc).__name__}: {first[:300]})") from None

@@ -71,7 +71,10 @@ def make_eval_env(out_dir: str | Path, env_id: str | None = None, **env_kwargs: 
     env_id = env_id or meta["env_id"]
     check_env_id(env_id)
     make_kwargs = {**meta.get("env_kwargs", {}), **env_kwargs}
-    return wrap_env(Monitor(gym.make(env_id, **make_kwargs)), meta.get("wrappers"), training=False)
+    env = gym.make(env_id, **make_kwargs)
+    if not env_kwargs:  # the world env.json names must be the world its env id and options make
+        check_compatible(meta, identity(env.unwrapped.model), Path(out_dir), f"env ({env_id})")  # type: ignore[attr-defined]
+    return wrap_env(Monitor(env), meta.get("wrappers"), training=False)
 
 
 @dataclass(frozen=True)
