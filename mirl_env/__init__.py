@@ -18,9 +18,9 @@ import gymnasium
 import pettingzoo
 
 from mirl_env.batch import BatchPatrol
-from mirl_env.config import ConfigError, EnvConfig, load_config
+from mirl_env.config import ConfigError, EnvConfig, UnknownOptionError, load_config
 from mirl_env.constants import Action, Heading
-from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, env, parallel_env
+from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, ResetNeeded, env, parallel_env
 from mirl_env.interaction import InteractionRule
 from mirl_env.maps import GridMap, MapError, load_map, office_floor
 from mirl_env.model import NoiseSampler
@@ -42,6 +42,8 @@ __all__ = [
     "PatrolWorld",
     "PenetrateEnv",
     "PenetrateVectorEnv",
+    "ResetNeeded",
+    "UnknownOptionError",
     "WorldModel",
     "env",
     "load_config",

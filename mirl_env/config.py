@@ -33,6 +33,7 @@ __all__ = [
     "PatrollersConfig",
     "SensingConfig",
     "SubjectConfig",
+    "UnknownOptionError",
     "load_config",
 ]
 
@@ -43,6 +44,15 @@ OTHER_ZONE = "other"
 
 class ConfigError(ValueError):
     """An invalid environment config; the message names the file and the field."""
+
+
+class UnknownOptionError(ConfigError, TypeError):
+    """An override (an env's keyword argument) that names no config field.
+
+    Both a :class:`ConfigError`, so the CLI prints it as one line, and a ``TypeError``, what
+    Python raises for an unexpected keyword argument (RL libraries such as TorchRL catch a
+    ``TypeError`` to retry an env's constructor without a keyword it does not take).
+    """
 
 
 #: An integer field: integers only (pydantic's lax mode would take ``true`` as 1 and ``2.0`` as 2).
@@ -287,7 +297,8 @@ class EnvConfig(_Strict):
 
         Keys are top-level fields (``map``, ``max_steps``), ``section__field``
         (``sensing__detection_radius``), or the shortcuts ``observability``,
-        ``interactions`` (bool) and ``equilibrium``.
+        ``interactions`` (bool) and ``equilibrium``. A key that names no field (or no
+        section) raises :class:`UnknownOptionError`, a value the field refuses :class:`ConfigError`.
         """
         data = self.model_dump()
         shortcuts = {
@@ -301,14 +312,20 @@ class EnvConfig(_Strict):
                 data[section][field] = value
             elif "__" in key:
                 section, field = key.split("__", 1)
-                if section not in data or not isinstance(data[section], dict):
-                    raise ConfigError(f"override {key!r}: no config section {section!r}")
+                part = getattr(self, section, None) if section in data else None
+                if not isinstance(part, BaseModel):
+                    raise UnknownOptionError(f"override {key!r}: no config section {section!r}")
+                if field not in type(part).model_fields:
+                    raise UnknownOptionError(
+                        f"unknown override {key!r}: no config field {section}.{field}; "
+                        f"{section} has {sorted(type(part).model_fields)}"
+                    )
                 data[section][field] = value
             elif key in data:
                 data[key] = value
             else:
                 allowed = sorted([*data, *shortcuts])
-                raise ConfigError(f"unknown override {key!r}; use one of {allowed} or section__field")
+                raise UnknownOptionError(f"unknown override {key!r}; use one of {allowed} or section__field")
         return EnvConfig.from_dict(data, source=f"{self.name} with overrides {sorted(overrides)}")
 
 

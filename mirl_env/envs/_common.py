@@ -1,10 +1,14 @@
-"""What both envs share: observation vectors, action masks, rendering and action checks."""
+"""What the envs share: observation vectors, action masks, rendering, and the checks of
+actions, reset options and the order of calls."""
 
 from __future__ import annotations
 
 import functools
+import reprlib
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
+import gymnasium
 import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
@@ -84,16 +88,110 @@ def patroller_observation(world: PatrolWorld, i: int) -> npt.NDArray[np.float32]
 
 
 def check_action(action: Any, who: str) -> int:
-    """An action as int, or ValueError saying what is allowed."""
-    try:
-        a = int(action)
-        ok = a == action or (isinstance(action, np.ndarray) and action.shape == ())
-    except (TypeError, ValueError):
-        ok = False
+    """An action as an int, or ValueError saying what is allowed.
+
+    Taken: a Python or numpy integer (an :class:`~mirl_env.constants.Action`, ``np.int64``),
+    an integral float (``4.0``), or a 0-d array or tensor holding one. Refused: booleans
+    (``True`` is not action 1), other floats (``1.5``, NaN, infinity), strings, None, and
+    arrays of any shape but ``()``.
+    """
+    value = action
+    if getattr(action, "shape", ()) == () and callable(getattr(action, "item", None)):
+        value = action.item()  # a numpy scalar, a 0-d array or tensor: its Python number
+    ok = False
+    if not isinstance(value, bool) and getattr(value, "shape", ()) == ():
+        try:
+            a = int(value)
+            ok = bool(a == value)
+        except (TypeError, ValueError, OverflowError):
+            pass
     if not ok or not 0 <= a < N_ACTIONS:
         names = ", ".join(f"{m.value}={m.name}" for m in Action)
         raise ValueError(f"invalid action {action!r} for {who}: expected an int in 0..4 ({names})")
     return a
+
+
+class ResetNeeded(RuntimeError, gymnasium.error.ResetNeeded):
+    """``step()`` on an env whose episode has not begun (no ``reset()`` yet) or has ended.
+
+    A ``RuntimeError``, and Gymnasium's own ``gymnasium.error.ResetNeeded`` (which the
+    order-enforcing wrapper of ``gymnasium.make`` raises for a step before any reset), so
+    catching either catches every env's refusal.
+    """
+
+
+def reset_options(options: Any, known: Collection[str], who: str, *, ignored: Collection[str] = ()) -> dict[str, Any]:
+    """A ``reset(options=...)`` argument as a dict of the ``known`` keys it holds.
+
+    None and ``{}`` give ``{}``. Anything but a mapping is a ``TypeError``; a key neither in
+    ``known`` nor in ``ignored`` is a ``ValueError`` that lists the known ones. Keys in
+    ``ignored`` are dropped. ``who`` names the env in the messages.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"{who}.reset: options must be None or a dict of option names, "
+            f"got {type(options).__name__} {reprlib.repr(options)}"
+        )
+    unknown = [k for k in options if k not in known and k not in ignored]
+    if unknown:
+        raise ValueError(f"{who}.reset: unsupported reset options {unknown}; the known ones are {sorted(known)}")
+    return {k: v for k, v in options.items() if k in known}
+
+
+def _as_list(x: Any) -> list[Any] | None:
+    """A list or tuple (or numpy array) as a list, else None (a string or mapping is None too)."""
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    if isinstance(x, Sequence) and not isinstance(x, str | bytes):
+        return list(x)
+    return None
+
+
+def start_poses(model: WorldModel, given: Any, who: str) -> list[int] | None:
+    """The patrollers' start pose ids for ``reset(options={"patrollers": given})``.
+
+    ``given`` holds one ``(row, col, heading)`` per patroller, in the config's order: ints,
+    a cell of the map the patrollers may stand on (``patrollers.cells``), heading 0..3
+    (N, E, S, W). None gives None (random starts, or the config's ``start``). Anything else
+    is a ``ValueError`` naming the pose at fault; ``who`` names the env.
+    """
+    if given is None:
+        return None
+    n = len(model.config.agent_names)
+    what = f"{who}.reset: options['patrollers']"
+    rows = _as_list(given)
+    if rows is None:
+        raise ValueError(f"{what} must be a list of {n} (row, col, heading) poses, got {reprlib.repr(given)}")
+    if len(rows) != n:
+        raise ValueError(f"{what} needs {n} (row, col, heading) poses, one per patroller, got {len(rows)}")
+    grid = model.grid_map
+    cells = model.patroller.cell_index
+    poses = []
+    for i, pose in enumerate(rows):
+        at = f"{what}[{i}]"
+        xs = _as_list(pose)
+        if (
+            xs is None
+            or len(xs) != 3
+            or not all(isinstance(x, int | np.integer) and not isinstance(x, bool) for x in xs)
+        ):
+            raise ValueError(f"{at} must be a (row, col, heading) triple of ints, got {pose!r}")
+        row, col, heading = (int(x) for x in xs)
+        if not (0 <= row < grid.height and 0 <= col < grid.width):
+            raise ValueError(
+                f"{at} = {pose!r}: ({row}, {col}) is outside the map ({grid.height} rows, {grid.width} columns)"
+            )
+        if cells[row, col] < 0:
+            raise ValueError(
+                f"{at} = {pose!r}: ({row}, {col}) is {grid.rows[row][col]!r}, not a cell patrollers may stand on "
+                f"({model.config.patrollers.cells!r})"
+            )
+        if not 0 <= heading < N_HEADINGS:
+            raise ValueError(f"{at} = {pose!r}: heading must be 0..3 (N, E, S, W), got {heading}")
+        poses.append(model.patroller.pose(row, col, heading))
+    return poses
 
 
 class Renderer:

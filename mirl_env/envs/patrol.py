@@ -20,13 +20,22 @@ from mirl_env.envs._common import (
     RENDER_FPS,
     RENDER_MODES,
     Renderer,
+    ResetNeeded,
     check_action,
     patroller_observation,
     patroller_space,
+    reset_options,
+    start_poses,
     subject_observation,
     subject_space,
 )
 from mirl_env.world import PatrolWorld, resolve_config, world_model
+
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = ("patrollers",)
+#: The option PettingZoo's API tests pass to check that ``reset`` takes ``options``
+#: (``options={"options": 1}``): ignored, where any other unknown key is refused.
+PETTINGZOO_PROBE = "options"
 
 
 class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
@@ -72,8 +81,15 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ## Episode End
 
     All agents terminate when the subject reaches a goal or is detected; all are truncated
-    at ``max_steps``. Then :meth:`step` raises ``RuntimeError`` until :meth:`reset`. The AEC
+    at ``max_steps``. Then :meth:`step` raises ``ResetNeeded`` until :meth:`reset`. The AEC
     form (:func:`env`) checks each action on its agent's own turn.
+
+    ## Starting State
+
+    As in ``PenetrateEnv``: ``reset(options={"patrollers": [(r, c, h), ...]})`` gives the
+    patrollers' start poses, one int triple per patroller in ``possible_agents`` order.
+    ``"patrollers"`` is the only reset option; the key ``"options"``, which PettingZoo's API
+    tests pass to check that ``reset`` takes options, is ignored.
 
     ## Infos
 
@@ -87,6 +103,15 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ``map`` a shipped name; ``config`` a name, YAML path or EnvConfig; ``observability``,
     ``max_steps`` (or PettingZoo's ``max_cycles``) and other overrides of
     :meth:`EnvConfig.with_overrides`.
+
+    ## Errors
+
+    The classes of ``PenetrateEnv``, in both forms: an unknown keyword argument
+    ``UnknownOptionError`` (a ``ConfigError`` and a ``TypeError``); ``options`` not None or a
+    dict ``TypeError``; an unknown option key or bad ``"patrollers"`` poses ``ValueError``;
+    a bad action, or a missing or unknown agent, ``ValueError`` naming the agent; a step
+    before the first reset or after the episode ended :class:`~mirl_env.envs.ResetNeeded`
+    (a ``RuntimeError`` and ``gymnasium.error.ResetNeeded``).
 
     ## Version History
 
@@ -136,6 +161,8 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         self._act_space = spaces.Discrete(N_ACTIONS)
         self._np_random: np.random.Generator | None = None
         self._last_infos: dict[str, dict[str, Any]] = {}
+        #: why step() must wait for reset(), or None while an episode runs
+        self._reset_needed: str | None = "step() called before reset()"
 
     @functools.cache  # noqa: B019 -- one space object per agent, as PettingZoo asks
     def observation_space(self, agent: str) -> spaces.Space:
@@ -148,13 +175,13 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, npt.NDArray[np.float32]], dict[str, dict[str, Any]]]:
+        opts = reset_options(options, RESET_OPTIONS, "PatrolParallelEnv", ignored=(PETTINGZOO_PROBE,))
+        poses = start_poses(self.model, opts.get("patrollers"), "PatrolParallelEnv")
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
-        poses = None
-        if options and options.get("patrollers") is not None:
-            poses = [self.model.patroller.pose(*p) for p in options["patrollers"]]
         self.world.reset(self._np_random, patroller_poses=poses)
         self.agents = list(self.possible_agents)
+        self._reset_needed = None
         infos = self._infos(None)
         return self._observations(), infos
 
@@ -163,8 +190,8 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         return dict(zip(self.patroller_names, self.world.policy_actions(), strict=True))
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
+        if self._reset_needed is not None:
+            raise ResetNeeded(f"{self._reset_needed}; call reset() first")
         missing = [a for a in self.agents if a not in actions]
         unknown = [a for a in actions if a not in self.possible_agents]
         if missing or unknown:
@@ -187,6 +214,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
         infos = self._infos(result)
         if done or result.truncated:
             self.agents = []
+            self._reset_needed = "step() called on a finished episode"
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
@@ -267,8 +295,9 @@ class _CheckedAEC(parallel_to_aec_wrapper):
 
 
 class _OrderEnforcing(OrderEnforcingWrapper):
-    """PettingZoo's checks of the order of calls, where a step after every agent has taken its
-    final step is an error (PettingZoo only warns and does nothing), as in the parallel env."""
+    """PettingZoo's checks of the order of calls, where a step before reset (PettingZoo: an
+    AssertionError) and a step after every agent has taken its final step (PettingZoo only
+    warns and does nothing) raise :class:`~mirl_env.envs.ResetNeeded`, as in the parallel env."""
 
     _started = False  # reset() was called (our own flag: PettingZoo's is private)
 
@@ -277,8 +306,10 @@ class _OrderEnforcing(OrderEnforcingWrapper):
         super().reset(seed=seed, options=options)
 
     def step(self, action: Any) -> None:
-        if self._started and not self.agents:
-            raise RuntimeError("step() called after every agent finished the episode; call reset() first")
+        if not self._started:
+            raise ResetNeeded("step() called before reset(); call reset() first")
+        if not self.agents:
+            raise ResetNeeded("step() called after every agent finished the episode; call reset() first")
         super().step(action)
 
 

@@ -16,11 +16,17 @@ from mirl_env.envs._common import (
     RENDER_FPS,
     RENDER_MODES,
     Renderer,
+    ResetNeeded,
     check_action,
+    reset_options,
+    start_poses,
     subject_observation,
     subject_space,
 )
 from mirl_env.world import PatrolWorld, resolve_config, world_model
+
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = ("patrollers",)
 
 
 class PenetrateEnv(gym.Env):
@@ -56,7 +62,9 @@ class PenetrateEnv(gym.Env):
     ## Starting State
 
     L at S facing the door; each patroller on a uniformly random hallway pose (or the
-    config's ``start``), or the poses given as ``options={"patrollers": [(r, c, h), ...]}``.
+    config's ``start``), or the poses given as ``options={"patrollers": [(r, c, h), ...]}``
+    (one int triple per patroller, on a cell it may stand on, heading 0..3; None: random).
+    ``"patrollers"`` is the only reset option.
 
     ## Rewards
 
@@ -67,7 +75,7 @@ class PenetrateEnv(gym.Env):
 
     Terminated when L reaches a goal or is detected (a patroller within 3 cells, L inside
     its 90 degree forward field of view, clear line of sight). Truncated at ``max_steps``
-    (hallway 400, office 600). After either, :meth:`step` raises ``RuntimeError`` until
+    (hallway 400, office 600). After either, :meth:`step` raises ``ResetNeeded`` until
     :meth:`reset`.
 
     ## Info
@@ -86,6 +94,20 @@ class PenetrateEnv(gym.Env):
     * ``render_mode``: ``"ansi"``, ``"rgb_array"`` or ``"human"`` (needs ``mirl[human]``);
       the frame tints the cells L sees now (``world.visible_now``: on v2, its current view);
     * ``max_steps`` and any other override of :meth:`EnvConfig.with_overrides`.
+
+    ## Errors
+
+    * a keyword argument that names no config field: ``UnknownOptionError``, both a
+      ``ConfigError`` and a ``TypeError`` (what Python raises for an unexpected keyword);
+      a bad config value: ``ConfigError``;
+    * ``reset(options=...)`` not None or a dict: ``TypeError``; an unknown option key, or
+      ``"patrollers"`` poses of the wrong number, length, type or place: ``ValueError``;
+    * an action that is not an int in 0..4 (a bool, ``1.5``, a string, an array of shape
+      other than ``()``): ``ValueError``; numpy integers and 0-d integer arrays are actions;
+    * :meth:`step` before the first :meth:`reset` or after the episode ended:
+      :class:`~mirl_env.envs.ResetNeeded`, both a ``RuntimeError`` and
+      ``gymnasium.error.ResetNeeded`` (what ``gymnasium.make``'s order-enforcing wrapper
+      raises for a step before reset).
 
     ## Version History
 
@@ -124,7 +146,8 @@ class PenetrateEnv(gym.Env):
         self._renderer = Renderer(render_mode, f"mirl: {self.config.name}")
         self.observation_space = subject_space(self.world.n)
         self.action_space = spaces.Discrete(N_ACTIONS)
-        self._ended = False  # the episode terminated or was truncated: step() waits for reset()
+        #: why step() must wait for reset(), or None while an episode runs
+        self._reset_needed: str | None = "step() called before reset()"
 
     @property
     def observability(self) -> float | None:
@@ -133,28 +156,23 @@ class PenetrateEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        opts = reset_options(options, RESET_OPTIONS, "PenetrateEnv")
+        poses = start_poses(self.model, opts.get("patrollers"), "PenetrateEnv")
         super().reset(seed=seed)
-        poses = None
-        if options and options.get("patrollers") is not None:
-            given = options["patrollers"]
-            if len(given) != self.world.n:
-                raise ValueError(
-                    f"options['patrollers'] needs {self.world.n} (row, col, heading) poses, got {len(given)}"
-                )
-            poses = [self.model.patroller.pose(*p) for p in given]
         self.world.reset(self.np_random, patroller_poses=poses)
-        self._ended = False
+        self._reset_needed = None
         return subject_observation(self.world), self._info(False)
 
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        if self._ended:
-            raise RuntimeError("step() called after the episode terminated or was truncated; call reset() first")
+        if self._reset_needed is not None:
+            raise ResetNeeded(f"{self._reset_needed}; call reset() first")
         world = self.world
         result = world.step(None, check_action(action, "the subject"))
         sc = self.config.subject
         reward = sc.detection_reward if result.detected else sc.goal_reward if result.at_goal else 0.0
         terminated = result.detected or result.at_goal
-        self._ended = terminated or result.truncated
+        if terminated or result.truncated:
+            self._reset_needed = "step() called after the episode terminated or was truncated"
         if self.render_mode == "human":
             self.render()
         return subject_observation(world), reward, terminated, result.truncated, self._info(bool(result.interactions))

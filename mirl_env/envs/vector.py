@@ -15,7 +15,7 @@ from gymnasium.vector.utils import batch_space
 from mirl_env.batch import BatchPatrol
 from mirl_env.config import EnvConfig
 from mirl_env.constants import N_ACTIONS, Action
-from mirl_env.envs._common import RENDER_FPS, _feature_rows, subject_space
+from mirl_env.envs._common import RENDER_FPS, ResetNeeded, _feature_rows, reset_options, subject_space
 from mirl_env.model import PairLookup
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.world import resolve_config, world_model
@@ -25,6 +25,10 @@ __all__ = ["PenetrateVectorEnv"]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 FloatArray = npt.NDArray[np.float32]
+
+
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = ("reset_mask",)
 
 
 class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
@@ -44,8 +48,8 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     ``MultiDiscrete([5] * num_envs)`` (``single_action_space = Discrete(5)``): 0 FORWARD,
     1 STOP, 2 TURN_LEFT, 3 TURN_RIGHT, 4 TURN_AROUND per sub-env. Actions must be an array
-    of shape (num_envs,) of integers in 0..4, else ValueError (also for sub-envs that
-    autoreset on this step, whose action is ignored). :meth:`action_masks` gives the
+    of shape (num_envs,) of integers in 0..4 (integral floats pass; booleans do not), else
+    ValueError (also for sub-envs that autoreset on this step, whose action is ignored). :meth:`action_masks` gives the
     (num_envs, 5) int8 masks (FORWARD into a wall masked), for MaskablePPO.
 
     ## Observation Space
@@ -75,7 +79,8 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
     vector envs): after a sub-env's episode ends, the *next* :meth:`step` resets it and
     ignores its action; that step returns its first observation, reward 0 and
     terminated = truncated = False. ``reset(options={"reset_mask": mask})`` resets only the
-    sub-envs where the bool (num_envs,) ``mask`` is True.
+    sub-envs where the bool (num_envs,) ``mask`` is True; ``"reset_mask"`` is the only reset
+    option.
 
     ## Randomness
 
@@ -111,6 +116,15 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
     * ``render_mode``: ``"rgb_array"`` or ``"ansi"``, of sub-env 0 only (:meth:`render`
       returns one frame, not one per sub-env, so Gymnasium's vector video wrappers do not
       apply); ``"human"`` is not supported.
+
+    ## Errors
+
+    As for ``PenetrateEnv``: an unknown keyword argument ``UnknownOptionError`` (a
+    ``ConfigError`` and a ``TypeError``); ``options`` not None or a dict ``TypeError``; an
+    unknown option key or a bad ``reset_mask`` ``ValueError``; bad actions ``ValueError``
+    naming the sub-envs; :meth:`step` before the first :meth:`reset`
+    :class:`~mirl_env.envs.ResetNeeded` (a ``RuntimeError`` and ``gymnasium.error.ResetNeeded``;
+    after an episode ends the sub-env autoresets instead).
 
     ## Version History
 
@@ -222,13 +236,8 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see the class docstring."""
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
             raise ValueError(f"seed must be an int or None (one Generator for all sub-envs), got {seed!r}")
-        super().reset(seed=None if seed is None else int(seed))
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if options:
-            raise ValueError(f"unsupported reset options {sorted(options)}; PenetrateVectorEnv accepts 'reset_mask'")
+        mask = reset_options(options, RESET_OPTIONS, "PenetrateVectorEnv").get("reset_mask")
         B = self.num_envs
-        u = self.np_random.random((B, self.n_patrollers))
         if mask is None:
             worlds = np.arange(B)
             info_mask = np.ones(B, dtype=bool)
@@ -240,6 +249,8 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
                 raise ValueError("the first reset() must reset every sub-env (no reset_mask)")
             worlds = np.flatnonzero(m)
             info_mask = m.copy()
+        super().reset(seed=None if seed is None else int(seed))
+        u = self.np_random.random((B, self.n_patrollers))
         self._reset_worlds(worlds, u[worlds])
         self._autoreset[worlds] = False
         self._needs_reset = False
@@ -266,7 +277,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
     ) -> tuple[FloatArray, npt.NDArray[np.float64], BoolArray, BoolArray, dict[str, Any]]:
         """Step every sub-env (autoresetting those that ended on the previous step)."""
         if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
+            raise ResetNeeded("step() called before reset(); call reset() first")
         a = self._check_actions(actions)
         N = self.n_patrollers
         u = self.np_random.random((self.num_envs, N + 1))
