@@ -84,11 +84,13 @@ __all__ = [
     "MINARI_POLICIES",
     "SOURCES",
     "Segment",
+    "check_truth",
     "export_imitation",
     "export_minari",
     "log_segments",
     "minari_policies",
     "read_logs",
+    "truth_poses",
 ]
 
 #: The manifest's ``format`` and ``version`` (raised when a key changes meaning).
@@ -163,12 +165,46 @@ def _world(logs: Sequence[EpisodeLog], config: str | Path | None) -> WorldModel:
     return model
 
 
-def _pose(model: WorldModel, log: EpisodeLog, rc: Any, where: str) -> int:
+def _pose(model: WorldModel, log: EpisodeLog, rc: Any, line: int, where: str) -> int:
     try:
         r, c, h = (int(v) for v in rc)
         return model.patroller.pose(r, c, h)
     except (TypeError, ValueError) as exc:
-        raise LogError(log.path, 1, f"{where}: {rc!r} is not a patroller pose of this map ({exc})") from None
+        raise LogError(log.path, line, f"{where}: {rc!r} is not a patroller pose of this map ({exc})") from None
+
+
+def truth_poses(model: WorldModel, log: EpisodeLog, n: int) -> IntArray:
+    """Patroller ``n``'s true poses in ``log`` (t = 0..T-1) as pose indices of ``model``'s map.
+    A pose off the map, in a wall or on a cell no patroller may stand on is a LogError naming
+    the log's line and field (the truth is checked, not trusted: it is what L is scored on)."""
+    if log.truth_poses is None:
+        raise UsageError(f"{log.path}: the log holds no ground truth")
+    agent = log.agents[n]
+    return np.array(
+        [
+            _pose(model, log, rc.tolist(), t + 2, f"truth.poses.{agent} at t={t}")
+            for t, rc in enumerate(log.truth_poses[n])
+        ],
+        dtype=np.int64,
+    )
+
+
+def _end_pose(model: WorldModel, log: EpisodeLog, n: int) -> int | None:
+    """Patroller ``n``'s pose in the end record of a mirl log (the pose after the last step), if there."""
+    final = (log.end_info or {}).get("poses")
+    agent = log.agents[n]
+    if not (log.n_steps and isinstance(final, dict) and final.get(agent) is not None):
+        return None
+    return _pose(model, log, final[agent], log.n_steps + 2, f"info.poses.{agent} of the end record")
+
+
+def check_truth(model: WorldModel, log: EpisodeLog) -> None:
+    """LogError naming the line and field unless every true pose in ``log`` (its steps' and its
+    end record's) is a patroller pose of ``model``'s map; nothing to check without truth."""
+    if log.has_truth:
+        for n in range(len(log.agents)):
+            truth_poses(model, log, n)
+            _end_pose(model, log, n)
 
 
 def _runs(keep: BoolArray) -> list[tuple[int, int]]:
@@ -184,16 +220,13 @@ def _truth_segments(model: WorldModel, log: EpisodeLog, n: int, log_index: int, 
     assert log.truth_executed is not None
     assert log.truth_actions is not None
     assert log.interacting is not None
-    T, agent = log.n_steps, log.agents[n]
-    poses = np.array([_pose(model, log, rc, f"truth at t={t}") for t, rc in enumerate(log.truth_poses[n])], np.int64)
+    T = log.n_steps
+    poses = truth_poses(model, log, n)
     acts = np.asarray(log.truth_executed[n], dtype=np.int64)
     # the end record of a mirl log holds the poses after the last step: observation T
-    final = (log.end_info or {}).get("poses")
-    last = None
-    if T and isinstance(final, dict) and final.get(agent) is not None:
-        last = _pose(model, log, final[agent], "the end record's poses")
-        if last != model.patroller.next_pose[poses[-1], acts[-1]]:
-            last = None  # not the pose after the last step (a log of another writer): leave it out
+    last = _end_pose(model, log, n)
+    if last is not None and last != model.patroller.next_pose[poses[-1], acts[-1]]:
+        last = None  # not the pose after the last step (a log of another writer): leave it out
     if last is not None:
         poses = np.append(poses, last)
     else:

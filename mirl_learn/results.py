@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -103,8 +104,9 @@ REQUIRED_COLUMNS = (
     "error",
 )
 _INTS = ("observe_steps", "run", "seed")
-_INTS_OR_EMPTY = ("max_steps", "steps", "go_time")
-_FLAGS = ("success", "detected", "timed_out")
+_INTS_OR_EMPTY = ("max_steps", "steps", "go_time", "bound_steps")
+#: 1, 0, or empty (not measured, or a failed trial's row).
+_FLAGS_OR_EMPTY = ("success", "detected", "timed_out", "bound", "equilibrium_correct")
 _FLOATS_OR_EMPTY = (
     "observability",
     "equilibrium_entropy",
@@ -134,37 +136,52 @@ def check_columns(header: Sequence[str], where: str) -> None:
         raise UsageError(f"{where}: not a results table of `mirl sweep` ({'; '.join(p for p in parts if p)})")
 
 
+def _number(value: str, kind: type) -> bool:
+    """Whether ``value`` reads as a ``kind`` (int or float); a float must be finite (``nan``,
+    ``inf`` and ``1e400``, which reads as infinity, are not numbers a trial gives)."""
+    try:
+        v = kind(value)
+    except ValueError:
+        return False
+    return kind is not float or math.isfinite(v)
+
+
 def _bad_cell(column: str, value: str) -> str | None:
     """Why ``value`` cannot be in ``column`` (None if it can)."""
-
-    def number(v: str, kind: type) -> bool:
-        try:
-            kind(v)
-        except ValueError:
-            return False
-        return True
-
     if column == "trial_id":
         return None if value and not any(ch.isspace() for ch in value) else "an empty or blank trial id"
-    if column in _INTS and not number(value, int):
+    if column in _INTS and not _number(value, int):
         return f"{column} {value[:40]!r} is not a whole number"
-    if column in _INTS_OR_EMPTY and value and not number(value, int):
+    if column in _INTS_OR_EMPTY and value and not _number(value, int):
         return f"{column} {value[:40]!r} is not a whole number"
-    if (column in _FLAGS or column == "equilibrium_correct") and value not in ("", "0", "1"):
+    if column in _FLAGS_OR_EMPTY and value not in ("", "0", "1"):
         return f"{column} {value[:40]!r} is not 0 or 1"
-    if (column in _FLOATS_OR_EMPTY or column.startswith(("lba_", "agreement_"))) and value and not number(value, float):
-        return f"{column} {value[:40]!r} is not a number"
+    if (
+        (column in _FLOATS_OR_EMPTY or column.startswith(("lba_", "agreement_")))
+        and value
+        and not _number(value, float)
+    ):
+        return f"{column} {value[:40]!r} is not a finite number"
     return None
 
 
-def parse_results_csv(path: str | Path) -> tuple[list[str], list[list[str]], int | None]:
+def parse_results_csv(
+    path: str | Path, *, skip_torn_last_line: bool = False
+) -> tuple[list[str], list[list[str]], int | None]:
     """The header and rows of a results CSV, each row checked: ``(header, rows, torn)``.
 
-    A last line without its newline (a write cut short) is left out and its line number
-    returned as ``torn`` (else None). Anything else that is wrong, a row with another
-    number of fields (e.g. after an unterminated quote), a repeated trial id, a cell that is
-    not of its column's kind, raises UsageError naming the file and the line where that row
-    starts: one bad row never hides the others.
+    A last line without its newline (as many tools write a file's end) is a row like any
+    other when it is complete. One that is cut short, with fewer fields than the header or
+    a quote that is never closed (a write that was interrupted), is refused, naming its
+    line; with ``skip_torn_last_line`` it is left out and its line number returned as
+    ``torn`` (else ``torn`` is None). Only that one physical line is ever left out: a quote
+    opened on an earlier line swallows rows, and is an error whatever the flag.
+
+    Anything else that is wrong, a row with another number of fields (e.g. after an
+    unterminated quote), a repeated trial id, a cell that is not of its column's kind (a
+    number column holding ``nan``, ``inf`` or ``1e400`` included), raises UsageError naming
+    the file, the line where that row starts and the column: one bad row never hides the
+    others.
     """
     path = Path(path)
     if path.stat().st_size > MAX_CSV_BYTES:
@@ -175,14 +192,25 @@ def parse_results_csv(path: str | Path) -> tuple[list[str], list[list[str]], int
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         raise UsageError(f"{path}, line {line}: not UTF-8 text ({exc.reason})") from None
-    torn = None
-    if text and not text.endswith("\n"):
-        torn = text.count("\n") + 1
-        text = text[: text.rfind("\n") + 1]
+    # the line a torn write would have left: the last one, when the file does not end with a newline
+    unterminated = text.count("\n") + 1 if text and not text.endswith("\n") else None
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     header: list[str] | None = None
     rows: list[list[str]] = []
     first_line: dict[str, int] = {}
+    torn = None
+
+    def cut_short(line: int, what: str) -> None:
+        """Leave out the torn last line ``line`` if allowed, else refuse it."""
+        nonlocal torn
+        if not skip_torn_last_line:
+            raise UsageError(
+                f"{path}, line {line}: the last line is cut short ({what}, and no newline at the end: "
+                "was the write interrupted?); complete or delete it, or import the rows before it "
+                "with `mirl sweep import --skip-torn-last-line`"
+            )
+        torn = line
+
     while True:
         line = reader.line_num + 1
         try:
@@ -190,6 +218,9 @@ def parse_results_csv(path: str | Path) -> tuple[list[str], list[list[str]], int
         except StopIteration:
             break
         except csv.Error as exc:
+            if header is not None and line == unterminated and str(exc) == "unexpected end of data":
+                cut_short(line, "a quote opened on it is never closed")
+                break
             raise UsageError(
                 f"{path}, line {line}: not valid CSV ({exc}: a quote opened here is never closed?)"
             ) from None
@@ -199,11 +230,14 @@ def parse_results_csv(path: str | Path) -> tuple[list[str], list[list[str]], int
             header = record
             check_columns(header, str(path))
             continue
+        if len(record) < len(header) and line == unterminated:
+            cut_short(line, f"{len(record)} fields, the header has {len(header)}")
+            break
         if len(record) != len(header):
             hint = " (an unterminated quote swallows the lines after it)" if reader.line_num > line else ""
             raise UsageError(f"{path}, line {line}: {len(record)} fields, the header has {len(header)}{hint}")
         for column, value in zip(header, record, strict=True):
-            why = _bad_cell(column, value)
+            why = _bad_cell(column, value)  # names the column
             if why is not None:
                 raise UsageError(f"{path}, line {line}: {why}")
         tid = record[0] if header[0] == "trial_id" else record[header.index("trial_id")]
@@ -249,7 +283,7 @@ def write_parquet(path: str | Path, columns: Sequence[str], rows: Sequence[dict[
 def read_results(directory: str | Path) -> list[dict[str, str]]:
     """The rows of a sweep's results: its store (``DIR/results.sqlite``, opened read-only),
     else a ``DIR/results.csv`` from before the store, checked line by line
-    (:func:`parse_results_csv`)."""
+    (:func:`parse_results_csv`; a torn last line is refused)."""
     directory = Path(directory)
     if directory.exists() and not directory.is_dir():
         raise NotADirectoryError(f"{directory}: a file; give a sweep's results directory")
@@ -265,12 +299,14 @@ def read_results(directory: str | Path) -> list[dict[str, str]]:
     raise FileNotFoundError(f"{directory}: no results store ({STORE_NAME}) and no results.csv in it")
 
 
-def import_results(csv_path: str | Path, directory: str | Path) -> dict[str, Any]:
+def import_results(csv_path: str | Path, directory: str | Path, *, skip_torn_last_line: bool = False) -> dict[str, Any]:
     """A new store in ``directory`` holding the rows of the results CSV ``csv_path`` (checked
-    by :func:`parse_results_csv`), with its own columns, so that exporting it gives the same
-    file back. Its identity records where the rows came from (what made them is unknown, so
-    a sweep into it needs ``--force-identity``). Returns ``{"rows", "torn", "store"}``.
-    FileExistsError if ``directory`` already holds a store."""
+    by :func:`parse_results_csv`; ``skip_torn_last_line`` as there), with its own columns, so
+    that exporting it gives the same file back (with a newline after its last row). Its
+    identity records where the rows came from (what made them is unknown, so a sweep into
+    it needs ``--force-identity``). Returns ``{"rows", "torn", "store"}``: ``torn`` is the
+    line number of a torn last line left out, else None. FileExistsError if ``directory``
+    already holds a store."""
     csv_path = Path(csv_path)
     if not csv_path.is_file():
         if csv_path.is_dir():
@@ -278,7 +314,7 @@ def import_results(csv_path: str | Path, directory: str | Path) -> dict[str, Any
         raise FileNotFoundError(f"{csv_path}: no such results table")
     if store_path(directory).exists():
         raise FileExistsError(f"{store_path(directory)} exists; import into a new --out directory")
-    header, rows, torn = parse_results_csv(csv_path)
+    header, rows, torn = parse_results_csv(csv_path, skip_torn_last_line=skip_torn_last_line)
     if header[0] != "trial_id":  # the store's key comes first
         order = ["trial_id", *(c for c in header if c != "trial_id")]
         rows = [[r[header.index(c)] for c in order] for r in rows]

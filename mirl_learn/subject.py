@@ -12,6 +12,10 @@ A method is a :class:`SubjectPolicy`. For each episode the trial calls
   the patrollers (None for a method that learns nothing: no accuracy is then reported),
   planned and noted.
 
+Before a sweep runs any trial, it calls ``check_world(config, grid_map)`` of each of its
+methods for each of its worlds, so that a method that cannot run in one (``rl``: no model,
+or one trained for another world) is refused up front rather than in every trial.
+
 The loop never asks a method what kind it is. :class:`SubjectDriver` is the only code that
 turns the running world into views: L's own pose, the time, the sightings so far, the
 visible cells, the gym env's observation and action mask, and the compiled
@@ -41,8 +45,10 @@ from typing import Any, ClassVar
 import numpy as np
 import numpy.typing as npt
 
+from mirl_env.config import EnvConfig
 from mirl_env.constants import Action
 from mirl_env.envs import subject_observation
+from mirl_env.maps import GridMap
 from mirl_env.world import PatrolWorld, WorldModel
 from mirl_learn.clairvoyant import EpisodeFuture
 from mirl_learn.errors import UsageError
@@ -194,6 +200,12 @@ class SubjectPolicy:
     def option_names(cls) -> list[str]:
         """The options this method takes."""
         return []
+
+    def check_world(self, config: EnvConfig, grid_map: GridMap) -> None:
+        """Raise UsageError (or FileNotFoundError) if this method cannot run in the world of
+        ``config`` on ``grid_map``, e.g. a trained agent's files are missing or were made for
+        another world. A sweep asks each of its methods about each of its worlds before it
+        runs any trial. Default: every world will do."""
 
     def foresee(self, future: EpisodeFuture) -> None:
         """The episode's realised future, handed over before :meth:`reset` (default: ignored;

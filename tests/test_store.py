@@ -176,15 +176,17 @@ def test_a_malformed_row_is_named_by_its_line(tmp_path: Path, bad: str | None, m
     assert not store_path(tmp_path / "store").exists()  # nothing half imported
 
 
-def test_a_multi_line_cell_is_one_row_and_a_torn_tail_is_left_out(tmp_path: Path) -> None:
+def test_a_multi_line_cell_is_one_row_and_a_torn_tail_is_left_out_only_if_asked(tmp_path: Path) -> None:
     lines = [_good("t1"), _line("t2", error="ValueError: a\nsecond line", observe_steps=10, run=0, seed=1), _good("t3")]
     path = _table(tmp_path, lines)
     path.write_text(path.read_text() + _good("t4")[:30])  # a write cut short
-    header, rows, torn = parse_results_csv(path)
+    with pytest.raises(UsageError, match="line 6: the last line is cut short"):
+        parse_results_csv(path)
+    header, rows, torn = parse_results_csv(path, skip_torn_last_line=True)
     assert [r[0] for r in rows] == ["t1", "t2", "t3"]
     assert torn == 6
     assert rows[1][header.index("error")] == "ValueError: a\nsecond line"
-    assert import_results(path, tmp_path / "s")["torn"] == 6
+    assert import_results(path, tmp_path / "s", skip_torn_last_line=True)["torn"] == 6
 
 
 def test_a_foreign_table_says_what_it_lacks(tmp_path: Path) -> None:

@@ -232,7 +232,7 @@ def test_malformed_spec_names_the_field(tmp_path, change, field):
         ("{rl: {model: runs/x, deterministic: 1}}", "method_options.rl.deterministic"),
     ],
 )
-def test_method_options_are_typed_per_method(tmp_path, options, message):
+def test_method_options_are_typed_per_method(tmp_path, monkeypatch, options, message):
     def spec(options: str) -> Path:
         text = SMALL.replace("method: [known-policy, random]", "method: [mirl, mirl-interaction, rl]")
         return _spec(tmp_path, text + f"method_options: {options}\n")
@@ -241,8 +241,25 @@ def test_method_options_are_typed_per_method(tmp_path, options, message):
         options = options.replace("{", "{rl: {model: runs/x}, ", 1)
     with pytest.raises(SpecError, match=re.escape(message)):
         load_spec(spec(options))
+    monkeypatch.chdir(tmp_path)  # a spec's paths are relative to the working directory
+    _rl_model(tmp_path / "runs" / "x", "hallway", 0.3)
     good = load_spec(spec("{mirl: {max_evaluations: 5}, rl: {model: runs/x, deterministic: false}}"))
     assert good.method_options["mirl"] == {"max_evaluations": 5}
+
+
+def _rl_model(directory: Path, config: str, observability: float) -> None:
+    """A directory as ``mirl train-rl`` leaves it, for the world of ``config`` at
+    ``observability``: its env.json, and a model.zip that is only a placeholder (a spec's
+    check reads env.json; the model is loaded when a trial starts)."""
+    from mirl_env.maps import load_map
+    from mirl_env.world import resolve_config
+    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, world_identity
+
+    cfg = resolve_config(config=config, observability=observability)
+    meta = {"format": ENV_JSON_FORMAT, "env_id": "mirl/Penetrate-Hallway-v0", "algo": "ppo"}
+    directory.mkdir(parents=True)
+    (directory / "env.json").write_text(json.dumps(meta | world_identity(cfg, load_map(cfg.map))))
+    (directory / "model.zip").write_bytes(b"")
 
 
 def test_a_yaml_alias_bomb_is_refused_fast(tmp_path):
@@ -326,16 +343,26 @@ def test_the_spec_file_is_written_only_when_it_changes(tmp_path):
     assert (out / "spec.yaml").stat().st_mtime_ns == stamp
 
 
-def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path):
-    text = SMALL.replace("config: [hallway]", "config: [hallway, no-such-config]")
+def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import mirl_learn.sweep.runs as runs
+
+    real = runs.run_trial
+
+    def run_trial(config, method, **kwargs):
+        if config == "hallway-v1":
+            raise RuntimeError("the world broke")
+        return real(config, method, **kwargs)
+
+    monkeypatch.setattr(runs, "run_trial", run_trial)
+    text = SMALL.replace("config: [hallway]", "config: [hallway, hallway-v1]")
     spec = load_spec(_spec(tmp_path, text))
     counts = run_sweep(spec, tmp_path / "out", progress=False)
     assert counts["ran"] == 8
     assert counts["failed"] == 4
     rows = read_results(tmp_path / "out")
-    bad = [r for r in rows if r["config"] == "no-such-config"]
+    bad = [r for r in rows if r["config"] == "hallway-v1"]
     assert len(bad) == 4
-    assert all(r["outcome"] == "error" and "no-such-config" in r["error"] for r in bad)
+    assert all(r["outcome"] == "error" and r["error"] == "RuntimeError: the world broke" for r in bad)
     assert all(r["error"] == "" for r in rows if r["config"] == "hallway")
 
 

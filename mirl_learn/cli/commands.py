@@ -151,6 +151,7 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
+    from mirl_learn.export import check_truth
     from mirl_learn.methods import get_method
     from mirl_learn.metrics import behaviour_accuracy
     from mirl_learn.observations import concatenate, from_log
@@ -161,10 +162,17 @@ def cmd_fit(args: argparse.Namespace) -> int:
         raise UsageError(
             f"method {args.method!r} does not model the patrollers; use maxent, mirl, mirl-interaction or mirl-em"
         )
+    if args.steps == 0:
+        raise UsageError("--steps 0 leaves no step of the logs to learn from; give at least 1 (or leave it out)")
     logs = [read_episode_log(p) for p in args.logs]
+    for log in logs:
+        if log.n_steps == 0:
+            raise UsageError(f"{log.path}: no step records, only the header: nothing to learn from")
     header_cfg = EnvConfig.from_dict(logs[0].header["config"], source=f"{args.logs[0]} (header config)")
     model = world_model(resolve_config(config=args.config) if args.config else header_cfg)
     obs = concatenate([from_log(model, log, steps=args.steps) for log in logs])
+    for log in logs:
+        check_truth(model, log)  # a log's truth is of this map, or the score would be against nonsense
     learned = method.learn(model, obs)
     truth = all(log.has_truth for log in logs)
     out = {
@@ -220,7 +228,7 @@ def cmd_sweep_export(args: argparse.Namespace) -> int:
 def cmd_sweep_import(args: argparse.Namespace) -> int:
     from mirl_learn.results import import_results
 
-    out = import_results(args.csv, args.out)
+    out = import_results(args.csv, args.out, skip_torn_last_line=args.skip_torn_last_line)
     torn = f" (line {out['torn']}, cut short without its newline, left out)" if out["torn"] else ""
     print(f"mirl sweep import: {out['rows']} row(s) of {args.csv} imported into {out['store']}{torn}")
     return 0

@@ -187,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"config of the world (default: the one in the first log's header). {CONFIG_RULE}",
     )
     p.add_argument("--method", default="mirl-interaction", choices=["maxent", "mirl", "mirl-interaction", "mirl-em"])
-    p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N steps of each log")
+    p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N >= 1 steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fit)
 
@@ -238,10 +238,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep-import",
         prog="mirl sweep import",
-        description="Make a results store from a results.csv (each line checked; a bad one is named).",
+        description="Make a results store from a results.csv (each line checked; a bad one is named, and "
+        "nothing is imported). A last row without its newline is imported; one cut short (fewer fields than "
+        "the header, or a quote never closed) is refused unless --skip-torn-last-line.",
     )
     p.add_argument("csv", help="a results table, e.g. docs/results/paper-hallway-100/results.csv")
     p.add_argument("--out", required=True, help="a new results directory")
+    p.add_argument(
+        "--skip-torn-last-line",
+        action="store_true",
+        help="leave out a last line that is cut short (no newline at the end, and fewer fields than the header "
+        "or a quote never closed: a write that was interrupted) and import the rows before it; the line is "
+        "named in the summary (default: refuse the table)",
+    )
     p.set_defaults(func=cmd_sweep_import, command="sweep import")
 
     p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")

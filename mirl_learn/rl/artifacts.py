@@ -34,6 +34,8 @@ from typing import Any
 import gymnasium as gym
 from gymnasium import spaces
 
+from mirl_env.config import EnvConfig
+from mirl_env.maps import GridMap
 from mirl_env.world import WorldModel
 from mirl_learn.errors import RLDependencyError, UsageError
 
@@ -51,6 +53,7 @@ __all__ = [
     "read_env_json",
     "require",
     "versions",
+    "world_identity",
 ]
 
 #: The algorithms :func:`~mirl_learn.rl.train.train_rl` knows, all with an ``MlpPolicy``.
@@ -97,12 +100,16 @@ def check_env_id(env_id: str) -> None:
 
 def identity(model: WorldModel) -> dict[str, Any]:
     """What a trained agent depends on: the map (name, hash), observability, time scale."""
-    cfg = model.config
+    return world_identity(model.config, model.grid_map)
+
+
+def world_identity(config: EnvConfig, grid_map: GridMap) -> dict[str, Any]:
+    """:func:`identity` of the world of ``config`` on ``grid_map``, without compiling it."""
     return {
-        "map": model.grid_map.name,
-        "map_hash": model.grid_map.hash,
-        "observability": cfg.sensing.observability,
-        "max_steps": cfg.max_steps,
+        "map": grid_map.name,
+        "map_hash": grid_map.hash,
+        "observability": config.sensing.observability,
+        "max_steps": config.max_steps,
     }
 
 

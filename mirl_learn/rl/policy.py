@@ -8,9 +8,11 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from mirl_env.config import EnvConfig
+from mirl_env.maps import GridMap
 from mirl_learn.errors import UsageError
 from mirl_learn.methods import register_method
-from mirl_learn.rl.artifacts import check_compatible, identity, load_model, read_env_json
+from mirl_learn.rl.artifacts import check_compatible, identity, load_model, read_env_json, world_identity
 from mirl_learn.rl.watch import ProjectedWatch, check_watch, watch_learner
 from mirl_learn.rl.wrappers import HistoryBuffer, input_size, stack_of
 from mirl_learn.subject import Report, SubjectPolicy, SubjectSettings, SubjectView
@@ -58,6 +60,11 @@ class RLPolicy(SubjectPolicy):
     @classmethod
     def option_names(cls) -> list[str]:
         return ["model", "deterministic", "watch_learner"]
+
+    def check_world(self, config: EnvConfig, grid_map: GridMap) -> None:
+        """The model directory holds a model (``env.json`` and ``model.zip``) trained for this world."""
+        meta = read_env_json(self.out_dir)
+        check_compatible(meta, world_identity(config, grid_map), self.out_dir, "sweep's world")
 
     def reset(self, view: SubjectView, *, rng: np.random.Generator, settings: SubjectSettings) -> None:
         meta = read_env_json(self.out_dir)

@@ -33,7 +33,8 @@ another identity into the same directory is refused before it runs anything, nam
 differs, unless ``force_identity`` (``--force-identity``: keep the rows, record the new
 identity). A spec is checked before anything runs: at most :data:`MAX_TRIALS` trials, no
 repeated factor values, no YAML aliases or repeated keys, method options of their types
-(:data:`OPTION_TYPES`).
+(:data:`OPTION_TYPES`), and every config, map and model it names loaded and fit for its
+worlds (:func:`check_inputs`; paths are relative to the working directory).
 
 :func:`run_one` is the one trial runner: sweeps use it, and so does any other batch of
 trials (:func:`seeded_trials`, :func:`run_trials`; e.g. the RL comparison).
@@ -63,7 +64,15 @@ from mirl_learn.results import import_results, parse_results_csv, read_results, 
 from mirl_learn.store import Owner, SweepStore, create_store, identity_differences, open_store, store_path
 from mirl_learn.sweep.pool import check_backend, make_runner, run_trials
 from mirl_learn.sweep.runs import Trial, run_one, seeded_trials, trials
-from mirl_learn.sweep.spec import MAX_TRIALS, OPTION_TYPES, SweepSpec, load_spec, spec_columns, with_runs_per_point
+from mirl_learn.sweep.spec import (
+    MAX_TRIALS,
+    OPTION_TYPES,
+    SweepSpec,
+    check_inputs,
+    load_spec,
+    spec_columns,
+    with_runs_per_point,
+)
 
 __all__ = [
     "MAX_TRIALS",
@@ -71,6 +80,7 @@ __all__ = [
     "SpecError",
     "SweepSpec",
     "Trial",
+    "check_inputs",
     "code_version",
     "export_results",
     "load_spec",
@@ -162,7 +172,8 @@ def _open(directory: Path, columns: list[str], identity: dict[str, Any], force: 
         store = open_store(directory)
     elif (directory / "results.csv").is_file():
         with contextlib.suppress(FileExistsError):  # another sweep imported it just now
-            import_results(directory / "results.csv", directory)
+            # a torn last line is a trial the old sweep did not finish writing: it runs again here
+            import_results(directory / "results.csv", directory, skip_torn_last_line=True)
         store = open_store(directory)
     else:
         store = create_store(directory, columns, identity)
@@ -254,10 +265,13 @@ def run_sweep(
     ``already_done`` (at the start), ``ran`` (here), ``by_others`` (done meanwhile by other
     processes), ``failed`` (of those run here), ``seconds``.
 
-    Raises UsageError before running anything if ``out`` holds another sweep's results
-    (another identity, :func:`sweep_identity`) unless ``force_identity``.
+    Raises before running anything: SpecError if the spec names a config, map or model
+    that cannot be used (:func:`check_inputs`; :func:`load_spec` has checked its own), and
+    UsageError if ``out`` holds another sweep's results (another identity,
+    :func:`sweep_identity`) unless ``force_identity``.
     """
     check_backend(backend, workers)
+    check_inputs(spec, f"sweep {spec.name!r}")
     directory = Path(out)
     columns = spec_columns(spec)
     identity = sweep_identity(spec)

@@ -1,8 +1,17 @@
-"""A sweep spec: its factors, its validation (sizes, types, repeats, method options) and
-its columns."""
+"""A sweep spec: its factors, its validation (sizes, types, repeats, method options, and
+the files it names) and its columns.
+
+The configs a spec names are read as ``--config`` reads them (a word without ``/`` and
+without ``.yaml`` is a shipped config, anything else a path), and paths, of configs and of
+an ``rl`` model directory alike, are relative to the working directory the sweep runs in,
+not to the spec's file. :func:`load_spec` loads every one of them, and each config's map,
+before it returns (:func:`check_inputs`): a spec that names something unusable is a
+SpecError, not a sweep of failed trials.
+"""
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -19,8 +28,9 @@ from pydantic import (
     model_validator,
 )
 
-from mirl_env.config import ConfigError
+from mirl_env.config import ConfigError, EnvConfig
 from mirl_env.files import read_yaml_mapping
+from mirl_env.maps import GridMap, MapError, load_map
 from mirl_env.world import resolve_config
 from mirl_learn.errors import SpecError, UsageError
 from mirl_learn.methods import available_methods, get_method
@@ -32,7 +42,7 @@ from mirl_learn.subject import SubjectSettings
 
 def spec_columns(spec: SweepSpec) -> list[str]:
     """:func:`result_columns` of every agent of the spec's configs, in order of appearance (a
-    config that does not load adds none: its trials are recorded as errors)."""
+    config that does not load adds none; :func:`check_inputs` refuses such a spec)."""
     agents: dict[str, None] = {}
     for name in spec.factors.config:
         agents |= dict.fromkeys(_agents_of(name))
@@ -233,7 +243,8 @@ def _check_options(method: str, options: dict[str, Any]) -> None:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec. Raises SpecError naming the file (and line or field)."""
+    """Read and validate a sweep spec, and the files it names (:func:`check_inputs`). Raises
+    SpecError naming the file (and line or field)."""
     path = Path(path)
     if not path.exists():
         raise SpecError(f"{path}: no such sweep spec")
@@ -242,7 +253,47 @@ def load_spec(path: str | Path) -> SweepSpec:
     if path.stat().st_size > MAX_SPEC_BYTES:
         raise SpecError(f"{path}: {path.stat().st_size} bytes; a sweep spec is at most {MAX_SPEC_BYTES:,}")
     data = read_yaml_mapping(path, what="a sweep spec", error=SpecError)
-    return _validate(data, str(path))
+    spec = _validate(data, str(path))
+    check_inputs(spec, str(path))
+    return spec
+
+
+def check_inputs(spec: SweepSpec, where: str) -> None:
+    """SpecError naming ``where`` (the spec's file) and the field unless everything the spec
+    names can be used: every config loads, with its map, at every point of the factors
+    (its observability and episode limit), and every method can run in each of those worlds
+    (:meth:`~mirl_learn.subject.SubjectPolicy.check_world`: e.g. ``rl``'s ``model`` is a
+    directory written by ``mirl train-rl`` for that world). Reads the files; compiles no world."""
+    f = spec.factors
+    worlds: list[tuple[str, EnvConfig, GridMap]] = []
+    for i, name in enumerate(f.config):
+        field = f"factors.config[{i}] {name!r}"
+        try:
+            base = resolve_config(config=name)
+        except (ConfigError, OSError) as exc:
+            raise SpecError(f"{where}: {field}: {exc}") from None
+        try:
+            grid_map = load_map(base.map)
+        except (MapError, OSError) as exc:
+            raise SpecError(f"{where}: {field}: its map does not load: {exc}") from None
+        for obs, limit in itertools.product(f.observability, f.max_steps):
+            overrides = {k: v for k, v in (("observability", obs), ("max_steps", limit)) if v is not None}
+            try:
+                cfg = base.with_overrides(**overrides) if overrides else base
+            except (ConfigError, ValueError) as exc:
+                raise SpecError(f"{where}: {field} with {overrides}: {exc}") from None
+            point = ", ".join([f"config {name!r}", *(f"{k} {v}" for k, v in overrides.items())])
+            worlds.append((point, cfg, grid_map))
+    for method in f.method:
+        options = spec.method_options.get(method, {})
+        policy = get_method(method, **options)  # its options were checked with the spec
+        point = ""
+        try:
+            for point, cfg, grid_map in worlds:  # noqa: B007 - point names the world in the error
+                policy.check_world(cfg, grid_map)
+        except (UsageError, OSError) as exc:
+            field = f"method_options.{method}" if options else f"factors.method {method!r}"
+            raise SpecError(f"{where}: {field}: cannot run at {point}: {exc}") from None
 
 
 def _validate(data: dict[str, Any], where: str) -> SweepSpec:
