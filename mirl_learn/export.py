@@ -176,7 +176,7 @@ def _pose(model: WorldModel, log: EpisodeLog, rc: Any, line: int, where: str) ->
 def truth_poses(model: WorldModel, log: EpisodeLog, n: int) -> IntArray:
     """Patroller ``n``'s true poses in ``log`` (t = 0..T-1) as pose indices of ``model``'s map.
     A pose off the map, in a wall or on a cell no patroller may stand on is a LogError naming
-    the log's line and field (the truth is checked, not trusted: it is what L is scored on)."""
+    the log's line and field: such truth is not of this world."""
     if log.truth_poses is None:
         raise UsageError(f"{log.path}: the log holds no ground truth")
     agent = log.agents[n]

@@ -172,7 +172,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     model = world_model(resolve_config(config=args.config) if args.config else header_cfg)
     obs = concatenate([from_log(model, log, steps=args.steps) for log in logs])
     for log in logs:
-        check_truth(model, log)  # a log's truth is of this map, or the score would be against nonsense
+        check_truth(model, log)  # the accuracy is reported for logs whose truth is of this world
     learned = method.learn(model, obs)
     truth = all(log.has_truth for log in logs)
     out = {
