@@ -227,7 +227,8 @@ def run_case(case: dict[str, Any]) -> Outcome:
 def _judge(case: dict[str, Any], namespace: dict[str, Any], marker: Path) -> Outcome:
     _make_files(case.get("files") or {})
     if case.get("setup"):
-        exec(case["setup"], namespace)
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            exec(case["setup"], namespace)
     match = case.get("match")
     wants_error = case["expect"] == "error"
     if "cli" in case:
