@@ -26,6 +26,8 @@ from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_e
 from mirl_env.maps import config_dir, is_shipped_name, map_path
 
 __all__ = [
+    "MAX_CONFIG_BYTES",
+    "MAX_EXTENDS",
     "ConfigError",
     "EnvConfig",
     "InteractionConfig",
@@ -39,6 +41,11 @@ __all__ = [
 FEATURE_KINDS = ("moved", "turn_around", "enter_room", "in_room", "leave_room")
 #: The zone every cell belongs to when it lies in no named zone.
 OTHER_ZONE = "other"
+#: The largest config file read (a config is a few kilobytes).
+MAX_CONFIG_BYTES = 1_000_000
+#: The most configs one ``extends`` chain may hold, the config itself included (the shipped
+#: configs need two).
+MAX_EXTENDS = 32
 
 
 class ConfigError(ValueError):
@@ -344,7 +351,7 @@ def _config_path(name_or_path: str | os.PathLike[str], *, relative_to: Path | No
         path = relative_to / path
     if path.is_dir():
         raise ConfigError(f"{path}: a directory, not a config file")
-    if not path.is_file():
+    if not path.exists():  # a FIFO or a device exists: reading it says it is not a regular file
         stem = path.name.rsplit(".", 1)[0]
         shipped_too = (
             relative_to is None and str(name_or_path) == path.name and (config_dir() / f"{stem}.yaml").is_file()
@@ -355,11 +362,16 @@ def _config_path(name_or_path: str | os.PathLike[str], *, relative_to: Path | No
 
 
 def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """The config mapping in ``path``, with its ``extends`` chain merged under it; a map path
-    is made relative to the file that gives it."""
+    """The config mapping in ``path``, with its ``extends`` chain (at most :data:`MAX_EXTENDS`
+    configs) merged under it; a map path is made relative to the file that gives it."""
     if path.resolve() in chain:
         raise ConfigError(f"{path}: extends: a cycle ({' -> '.join(str(p) for p in (*chain, path.resolve()))})")
-    data = read_yaml_mapping(path, what="a config", error=ConfigError)
+    if len(chain) >= MAX_EXTENDS:
+        raise ConfigError(
+            f"{chain[-1]}: extends: a chain of more than {MAX_EXTENDS} configs (mirl_env.config.MAX_EXTENDS), "
+            f"starting at {chain[0]}"
+        )
+    data = read_yaml_mapping(path, what="a config", error=ConfigError, max_bytes=MAX_CONFIG_BYTES)
     map_ref = data.get("map")
     if isinstance(map_ref, str) and not is_shipped_name(map_ref, (".txt",)) and not Path(map_ref).is_absolute():
         data["map"] = str(path.parent / map_ref)
@@ -403,7 +415,9 @@ def load_config(name_or_path: str | os.PathLike[str]) -> EnvConfig:
     A config may start from another with ``extends: NAME_OR_PATH`` (a shipped name, or a
     path relative to the config's file): its fields are merged over the base's, mappings
     key by key (``extends: hallway-v1`` then ``interaction: {equilibrium: [...]}`` changes
-    only the equilibrium)."""
+    only the equilibrium). A chain holds at most :data:`MAX_EXTENDS` configs; each must be a
+    regular file of at most :data:`MAX_CONFIG_BYTES` bytes, nested at most
+    :data:`mirl_env.files.MAX_DEPTH` levels deep (a ConfigError otherwise)."""
     path = _config_path(name_or_path)
     data = _read_yaml(path)
     cfg = EnvConfig.from_dict(data, source=str(path))

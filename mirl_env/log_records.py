@@ -54,11 +54,12 @@ IntArray = npt.NDArray[np.int64]
 
 
 class LogError(ValueError):
-    """An unreadable episode log; the message is ``"<file>, line <n>: <what is wrong>"``."""
+    """An unreadable episode log; the message is ``"<file>, line <n>: <what is wrong>"``, or
+    ``"<file>: <what is wrong>"`` for the file as a whole (``line`` None: not a regular file, too large)."""
 
-    def __init__(self, path: str | Path, line: int, problem: str) -> None:
+    def __init__(self, path: str | Path, line: int | None, problem: str) -> None:
         self.path, self.line, self.problem = str(path), line, problem
-        super().__init__(f"{path}, line {line}: {problem}")
+        super().__init__(f"{path}: {problem}" if line is None else f"{path}, line {line}: {problem}")
 
 
 # --- the records, validated alike by writer (ValueError) and reader (LogError) ---------------------------

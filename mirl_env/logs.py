@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mirl_env.files import MAX_DEPTH, InputLimitError, json_too_deep, read_regular_file
 from mirl_env.log_records import (
     LOG_FORMAT,
     LOG_VERSION,
@@ -44,9 +46,11 @@ from mirl_env.log_records import (
 __all__ = [
     "LOG_FORMAT",
     "LOG_VERSION",
+    "MAX_LOG_BYTES",
     "OUTCOMES",
     "EpisodeLog",
     "EpisodeLogWriter",
+    "IncompleteLogWarning",
     "LogError",
     "iter_episode_logs",
     "read_episode_log",
@@ -54,6 +58,10 @@ __all__ = [
 ]
 
 IntArray = npt.NDArray[np.int64]
+
+#: The largest episode log read: about half a million steps of two patrollers with truth
+#: (a step line is a few hundred bytes; the paper's episodes have hundreds of steps).
+MAX_LOG_BYTES = 256 * 1024 * 1024
 
 
 # --- writing ---------------------------------------------------------------------------------------------
@@ -231,9 +239,19 @@ def _finite_float(text: str) -> float:
     return value
 
 
+class _TooDeep(ValueError):
+    pass
+
+
+_TOO_DEEP = f"arrays and objects nested deeper than {MAX_DEPTH} levels (mirl_env.files.MAX_DEPTH)"
+
+
 def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     """Every line of ``path`` as a JSON object with a string ``type`` (a torn final line is detected)."""
-    data = path.read_bytes()
+    try:
+        data = read_regular_file(path, MAX_LOG_BYTES, limit=f"an episode log is at most {MAX_LOG_BYTES:,} bytes")
+    except InputLimitError as exc:
+        raise LogError(path, None, exc.problem) from None
     if not data:
         raise LogError(path, 1, "empty file, expected a header line")
     lines = data.split(b"\n")
@@ -241,7 +259,11 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     records: list[dict[str, Any]] = []
     for number, raw in enumerate([*lines, torn] if torn else lines, start=1):
         try:
+            if json_too_deep(raw):  # json.loads would exhaust the stack
+                raise _TooDeep(_TOO_DEEP)
             record = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant, parse_float=_finite_float)
+        except RecursionError:  # not expected after the check above; one clear line all the same
+            raise LogError(path, number, _TOO_DEEP) from None
         except ValueError as err:  # UnicodeDecodeError and JSONDecodeError included
             if torn is not None and number > len(lines) and raw.strip():
                 if allow_truncated and number > 1:
@@ -249,7 +271,7 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
                 raise LogError(
                     path, number, "truncated record (no closing newline; was the writer interrupted?)"
                 ) from None
-            if isinstance(err, _Overflow):
+            if isinstance(err, _Overflow | _TooDeep):
                 raise LogError(path, number, str(err)) from None
             raise LogError(path, number, f"invalid JSON ({err})" if raw.strip() else "empty line") from None
         if not isinstance(record, dict) or not isinstance(record.get("type"), str):
@@ -258,13 +280,22 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
     return records
 
 
+class IncompleteLogWarning(UserWarning):
+    """A log read without its end record: the episode was cut short, or is still being recorded.
+    Such a log is valid (its outcome reads as None); a reader that expects it, such as one
+    following a live recording, can ignore this category."""
+
+
 def read_episode_log(
     path: str | Path, *, expected_map_hash: str | None = None, allow_truncated: bool = False
 ) -> EpisodeLog:
     """Read and validate a log; raise :class:`LogError` naming the file and the first bad line.
 
     ``expected_map_hash``: refuse a log recorded on another map. ``allow_truncated``: drop a torn final
-    line (left by a crash mid-write) instead of raising, so the episode reads as cut short.
+    line (left by a crash mid-write) instead of raising, so the episode reads as cut short. A log
+    without an end record is read with an :class:`IncompleteLogWarning` naming the file. The file must
+    be a regular one of at most :data:`MAX_LOG_BYTES` bytes, each record nested at most
+    :data:`mirl_env.files.MAX_DEPTH` levels deep (a LogError otherwise).
     """
     path = Path(path)
     records = _parse_lines(path, allow_truncated)
@@ -292,6 +323,14 @@ def read_episode_log(
     except ValueError as err:
         raise LogError(path, number, str(err)) from None
     n, T = len(agents), len(steps)
+    if end is None:
+        warnings.warn(
+            IncompleteLogWarning(
+                f"{path}: no end record after line {len(records)} (the episode was cut short, or is still "
+                f"being recorded): read as {T} steps with outcome None"
+            ),
+            stacklevel=2,
+        )
     unseen = [-1, -1, -1]
     seen = [[unseen if (p := s.seen[a]) is None else p.as_list() for s in steps] for a in agents]
     truths = [s.truth for s in steps if s.truth is not None]

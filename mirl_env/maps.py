@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.constants import GOAL, HALLWAY, LEGEND, ROOM, START, SUBJECT_CELLS, WALL
+from mirl_env.files import InputLimitError, read_regular_file
 
 __all__ = [
     "MAX_MAP_CELLS",
@@ -229,19 +230,20 @@ def load_map(name_or_path: str | os.PathLike[str]) -> GridMap:
 
     Raises:
         MapError: the file is not a valid map (message names file, line and column), is a
-            directory, or is larger than :data:`MAX_MAP_CELLS` cells.
+            directory or another kind of file than a regular one (a FIFO, a device), or is
+            larger than :data:`MAX_MAP_CELLS` cells.
         FileNotFoundError: no such shipped map, or no such file.
     """
     if isinstance(name_or_path, GridMap):
         return name_or_path
     path = map_path(name_or_path)
-    size = path.stat().st_size
-    if size > 3 * MAX_MAP_CELLS:  # a cell is a byte, plus up to two of line ending per line
-        raise MapError(
-            f"{path}: {size:,} bytes; a map has at most {MAX_MAP_CELLS:,} cells (mirl_env.maps.MAX_MAP_CELLS)"
+    try:  # a cell is a byte, plus up to two of line ending per line
+        raw = read_regular_file(
+            path, 3 * MAX_MAP_CELLS, limit=f"a map has at most {MAX_MAP_CELLS:,} cells (mirl_env.maps.MAX_MAP_CELLS)"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
+        text = raw.decode("utf-8")
+    except InputLimitError as exc:
+        raise MapError(str(exc)) from None
     except UnicodeDecodeError as exc:
         raise MapError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return map_from_text(text, name=path.stem, source=str(path))

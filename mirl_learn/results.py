@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mirl_env.files import atomic_open
+from mirl_env.files import InputLimitError, atomic_open, read_regular_file
 from mirl_learn.errors import MissingDependencyError, UsageError
 from mirl_learn.store import STORE_NAME, create_store, open_store, store_path
 
@@ -160,16 +160,18 @@ def _bad_cell(column: str, value: str) -> str | None:
 def parse_results_csv(path: str | Path) -> tuple[list[str], list[list[str]], int | None]:
     """The header and rows of a results CSV, each row checked: ``(header, rows, torn)``.
 
-    A last line without its newline (a write cut short) is left out and its line number
-    returned as ``torn`` (else None). Anything else that is wrong, a row with another
+    The file must be a regular one of at most :data:`MAX_CSV_BYTES` bytes. A last line
+    without its newline (a write cut short) is left out and its line number returned as
+    ``torn`` (else None). Anything else that is wrong, a row with another
     number of fields (e.g. after an unterminated quote), a repeated trial id, a cell that is
     not of its column's kind, raises UsageError naming the file and the line where that row
     starts: one bad row never hides the others.
     """
     path = Path(path)
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise UsageError(f"{path}: {path.stat().st_size} bytes; results tables are limited to {MAX_CSV_BYTES} bytes")
-    data = path.read_bytes()
+    try:
+        data = read_regular_file(path, MAX_CSV_BYTES, limit=f"results tables are limited to {MAX_CSV_BYTES:,} bytes")
+    except InputLimitError as exc:
+        raise UsageError(str(exc)) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mirl_env.files import MAX_DEPTH, json_too_deep
 from mirl_learn.errors import UsageError
 
 __all__ = [
@@ -186,6 +187,20 @@ def identity_differences(stored: Any, current: Any, prefix: str = "") -> list[st
     return [f"{prefix or '(identity)'}: {show(stored)} in the store, {show(current)} now"]
 
 
+def _meta_json(path: Path, meta: dict[str, Any], key: str, default: str) -> Any:
+    """The JSON value of ``key`` in the ``meta`` table (``default`` when absent), or UsageError
+    naming the store and the key: not text, not JSON, or nested deeper than :data:`MAX_DEPTH`."""
+    text = meta.get(key, default)
+    if not isinstance(text, str):
+        raise UsageError(f"{path}: meta {key!r} is not text but {type(text).__name__} (a damaged store?)")
+    if json_too_deep(text):
+        raise UsageError(f"{path}: meta {key!r} nests deeper than {MAX_DEPTH} levels (a damaged store?)")
+    try:
+        return json.loads(text)
+    except ValueError as exc:
+        raise UsageError(f"{path}: meta {key!r} is not valid JSON ({exc}; a damaged store?)") from None
+
+
 class SweepStore:
     """An open store (see the module's docstring). Use :func:`create_store` / :func:`open_store`."""
 
@@ -197,8 +212,14 @@ class SweepStore:
             meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
         if meta.get("format") != FORMAT:
             raise UsageError(f"{path}: not a {FORMAT} store (format {meta.get('format')!r})")
-        self._columns: list[str] = json.loads(meta["columns"])
-        self._identity: dict[str, Any] = json.loads(meta.get("identity", "{}"))
+        columns = _meta_json(path, meta, "columns", "[]")
+        if not isinstance(columns, list) or not columns or not all(isinstance(c, str) for c in columns):
+            raise UsageError(f"{path}: meta 'columns' is missing or not a list of column names (a damaged store?)")
+        identity = _meta_json(path, meta, "identity", "{}")
+        if not isinstance(identity, dict):
+            raise UsageError(f"{path}: meta 'identity' is not a JSON object (a damaged store?)")
+        self._columns: list[str] = columns
+        self._identity: dict[str, Any] = identity
 
     # -- reading -----------------------------------------------------------------------------------------------
 
@@ -419,8 +440,10 @@ def open_store(directory: str | Path, *, readonly: bool = False) -> SweepStore:
     without writing anything (also on a read-only disk)."""
     path = store_path(directory)
     if not path.is_file():
-        if path.exists():
+        if path.is_dir():
             raise IsADirectoryError(f"{path}: expected a results store (a file), found a directory")
+        if path.exists():  # SQLite would block on a FIFO
+            raise UsageError(f"{path}: not a regular file; expected a results store")
         raise FileNotFoundError(f"{path}: no such results store")
     if not readonly:
         with _file_errors(path):

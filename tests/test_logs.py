@@ -18,6 +18,7 @@ from mirl_env.logs import (
     LOG_FORMAT,
     LOG_VERSION,
     EpisodeLogWriter,
+    IncompleteLogWarning,
     LogError,
     iter_episode_logs,
     read_episode_log,
@@ -148,7 +149,8 @@ def test_truncated_last_line_names_the_line(tmp_path: Path) -> None:
         read_episode_log(path)
     assert info.value.line == 4
 
-    salvaged = read_episode_log(path, allow_truncated=True)
+    with pytest.warns(IncompleteLogWarning, match="ep0.jsonl: no end record after line 3"):
+        salvaged = read_episode_log(path, allow_truncated=True)
     assert salvaged.n_steps == 2
     assert salvaged.outcome is None
 
@@ -311,7 +313,8 @@ def test_map_hash_mismatch_names_both_hashes(tmp_path: Path) -> None:
 def test_missing_end_record_gives_outcome_none(tmp_path: Path) -> None:
     path = tmp_path / "ep.jsonl"
     write_log(path, n_steps=6, outcome=None)
-    log = read_episode_log(path)
+    with pytest.warns(IncompleteLogWarning, match=r"ep\.jsonl: no end record after line 7 .*6 steps with outcome None"):
+        log = read_episode_log(path)
     assert log.outcome is None
     assert log.end_info is None
     assert log.n_steps == 6
@@ -356,7 +359,8 @@ def test_overwrite_refusal(tmp_path: Path) -> None:
     assert path.read_bytes() == before
     with EpisodeLogWriter(path, overwrite=True, **header_kwargs()) as writer:
         writer.step(0, [0, 0, 0], {"patroller_0": None, "patroller_1": None})
-    assert read_episode_log(path).n_steps == 1
+    with pytest.warns(IncompleteLogWarning):
+        assert read_episode_log(path).n_steps == 1
 
 
 def test_writer_flushes_each_record(tmp_path: Path) -> None:
@@ -367,7 +371,8 @@ def test_writer_flushes_each_record(tmp_path: Path) -> None:
         for s in steps:
             writer.step(s["t"], s["subject"], s["seen"], s["truth"])
             assert path.read_text().endswith("\n")
-        live = read_episode_log(path)  # readable while the writer is still open
+        with pytest.warns(IncompleteLogWarning):  # readable while the writer is still open
+            live = read_episode_log(path)
         assert live.n_steps == 3
         assert live.outcome is None
         writer.end(2, "detected")
@@ -398,6 +403,7 @@ def test_iter_episode_logs_is_sorted(tmp_path: Path) -> None:
 poses = st.tuples(st.integers(0, 60), st.integers(0, 60), st.integers(0, 3))
 
 
+@pytest.mark.filterwarnings("ignore::mirl_env.logs.IncompleteLogWarning")  # the logs have no end record
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.tuples(poses, st.none() | poses, st.none() | poses), max_size=25))
 def test_seen_sequences_round_trip(tmp_path: Path, sequence: list[tuple[Any, Any, Any]]) -> None:

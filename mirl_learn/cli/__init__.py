@@ -10,20 +10,25 @@ the shortest path; ``mirl sweep`` and ``mirl plot`` run a sweep spec and draw it
 :mod:`~mirl_learn.cli.parser` holds the options and their checks,
 :mod:`~mirl_learn.cli.commands` the commands, :mod:`~mirl_learn.cli.reports` what they
 print. A mistake of the user's (:data:`USER_ERRORS`: a bad file, a bad value) is printed as
-one line with exit code 2; anything else is a bug and raises with its traceback.
+one line with exit code 2, as is a RecursionError ("input nested too deep": the readers limit
+nesting, this is the last resort); anything else is a bug and raises with its traceback.
+:data:`USER_WARNINGS` (a log without its end record) are printed as one line each.
 """
 
 from __future__ import annotations
 
+import functools
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from mirl_env.config import ConfigError
-from mirl_env.logs import LogError
+from mirl_env.logs import IncompleteLogWarning, LogError
 from mirl_env.maps import MapError
 from mirl_learn.errors import MissingDependencyError, SpecError, UsageError
 
-__all__ = ["USER_ERRORS", "main"]
+__all__ = ["USER_ERRORS", "USER_WARNINGS", "main"]
 
 #: The errors that are the user's to fix: their files and values, and a missing optional extra.
 USER_ERRORS: tuple[type[BaseException], ...] = (
@@ -41,6 +46,21 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 
+#: The warnings about the user's files, printed as one line like the errors.
+USER_WARNINGS: tuple[type[Warning], ...] = (IncompleteLogWarning,)
+
+
+def _show_warning(
+    command: str, show: Callable[..., None], message: Warning | str, category: type[Warning], *rest: Any, **kw: Any
+) -> None:
+    """``warnings.showwarning`` for the CLI: :data:`USER_WARNINGS` as one line, others as usual."""
+    if not issubclass(category, USER_WARNINGS):
+        show(message, category, *rest, **kw)
+        return
+    text = " ".join(str(message).splitlines())
+    print(f"mirl {command}: warning: {text}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mirl`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     from mirl_learn.cli.parser import build_parser
@@ -50,10 +70,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = [f"sweep-{argv[1]}", *argv[2:]]  # `mirl sweep export|import ...`: their own parsers
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, args.command, warnings.showwarning)
+            return int(args.func(args))
     except USER_ERRORS as exc:
         message = " ".join(str(exc).splitlines())  # one line, whatever the error's own layout
         print(f"mirl {args.command}: error: {message}", file=sys.stderr)
+        return 2
+    except RecursionError:  # the readers limit nesting; should input still get past them, no traceback
+        print(f"mirl {args.command}: error: input nested too deep", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `mirl demo --ascii | head`
         sys.stderr.close()

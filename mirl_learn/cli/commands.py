@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 from mirl_env.config import EnvConfig
 from mirl_env.constants import Action
-from mirl_env.logs import LogError, read_episode_log
+from mirl_env.logs import IncompleteLogWarning, LogError, read_episode_log
 from mirl_env.render import write_gif
 from mirl_env.rollout import log_differences, run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
@@ -97,7 +98,9 @@ def cmd_record(args: argparse.Namespace) -> int:
         path = out / f"episode-{i:05d}.jsonl"
         if path.exists() and not args.overwrite:
             try:
-                log = read_episode_log(path)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", IncompleteLogWarning)  # no outcome: recorded again below
+                    log = read_episode_log(path)
             except LogError:
                 log = None  # a torn log from an interrupted run: record it again
             if log is not None and log.outcome is not None:

@@ -8,6 +8,7 @@ import json
 import math
 from typing import Any
 
+from mirl_env.files import MAX_DEPTH, json_too_deep
 from mirl_learn.cli.commands import (
     cmd_demo,
     cmd_export_imitation,
@@ -111,6 +112,8 @@ def _finite(text: str) -> float:
 def _json_object(text: str) -> dict:
     if len(text) > 100_000:
         raise argparse.ArgumentTypeError(f"expected a JSON object of at most 100000 characters, got {len(text)}")
+    if json_too_deep(text):
+        raise argparse.ArgumentTypeError(f"expected a JSON object nested at most {MAX_DEPTH} levels deep")
     try:
         v = json.loads(text, parse_constant=_no_constant, parse_float=_finite)
     except ValueError as exc:

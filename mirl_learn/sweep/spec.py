@@ -233,15 +233,15 @@ def _check_options(method: str, options: dict[str, Any]) -> None:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec. Raises SpecError naming the file (and line or field)."""
+    """Read and validate a sweep spec. Raises SpecError naming the file (and line or field),
+    also for a spec that is not a regular file, is larger than :data:`MAX_SPEC_BYTES` or
+    nests deeper than :data:`mirl_env.files.MAX_DEPTH`."""
     path = Path(path)
     if not path.exists():
         raise SpecError(f"{path}: no such sweep spec")
     if path.is_dir():
         raise SpecError(f"{path}: a directory, not a sweep spec")
-    if path.stat().st_size > MAX_SPEC_BYTES:
-        raise SpecError(f"{path}: {path.stat().st_size} bytes; a sweep spec is at most {MAX_SPEC_BYTES:,}")
-    data = read_yaml_mapping(path, what="a sweep spec", error=SpecError)
+    data = read_yaml_mapping(path, what="a sweep spec", error=SpecError, max_bytes=MAX_SPEC_BYTES)
     return _validate(data, str(path))
 
 
