@@ -44,7 +44,7 @@ OTHER_ZONE = "other"
 #: The largest config file read (a config is a few kilobytes).
 MAX_CONFIG_BYTES = 1_000_000
 #: The most configs one ``extends`` chain may hold, the config itself included (the shipped
-#: configs need two).
+#: configs need at most three).
 MAX_EXTENDS = 32
 
 

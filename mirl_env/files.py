@@ -6,6 +6,7 @@ and sweep specs share. :func:`json_too_deep` is the same depth limit for JSON te
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import secrets
@@ -61,7 +62,7 @@ class InputLimitError(ValueError):
 
 def _file_kind(mode: int) -> str:
     for test, kind in (
-        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISDIR, "a directory"),  # put in the file's place meanwhile
         (stat.S_ISFIFO, "a FIFO"),
         (stat.S_ISCHR, "a character device"),
         (stat.S_ISBLK, "a block device"),
@@ -75,18 +76,22 @@ def _file_kind(mode: int) -> str:
 def read_regular_file(path: str | os.PathLike[str], max_bytes: int, *, limit: str) -> bytes:
     """The bytes of ``path``, which must be a regular file of at most ``max_bytes`` bytes.
 
-    Anything else raises :class:`InputLimitError`: ``"PATH: not a regular file (a FIFO)"``
+    Other files raise :class:`InputLimitError`: ``"PATH: not a regular file (a FIFO)"``
     (a FIFO would block, ``/dev/zero`` never end), or ``"PATH: N bytes; LIMIT"`` with
     ``limit`` saying what the limit is (``"a sweep spec is at most 1,000,000 bytes"``).
     The file is opened without blocking and checked again on the open descriptor, so what
     is read is what was checked; a file that grows past the limit while read is refused
-    too. A missing or unreadable file raises the usual OSError."""
-    if not stat.S_ISREG(mode := os.stat(path).st_mode):
+    too. A missing or unreadable file, or a directory, raises the usual OSError
+    (``FileNotFoundError``, ``PermissionError``, ``IsADirectoryError``)."""
+    mode = os.stat(path).st_mode
+    if stat.S_ISDIR(mode):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if not stat.S_ISREG(mode):
         raise InputLimitError(path, f"not a regular file ({_file_kind(mode)})")
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
-        if exc.errno == getattr(os, "ENXIO", None):  # a socket put in its place meanwhile
+        if exc.errno == errno.ENXIO:  # a socket put in its place meanwhile
             raise InputLimitError(path, "not a regular file (a socket)") from None
         raise
     with open(fd, "rb") as fh:
@@ -197,7 +202,7 @@ def load_strict_yaml(text: str, *, what: str) -> Any:
         loader.dispose()
 
 
-def read_yaml_mapping(path: Path, *, what: str, error: type[Exception], max_bytes: int) -> dict[str, Any]:
+def read_yaml_mapping(path: Path, *, what: str, error: type[Exception], max_bytes: int = 1_000_000) -> dict[str, Any]:
     """The mapping in the YAML file ``path`` (:func:`load_strict_yaml`'s rules), or ``error``
     with one line naming the file (and line): not a regular file, larger than ``max_bytes``,
     not UTF-8, a repeated key, an alias or too deep nesting, not valid YAML, or not a

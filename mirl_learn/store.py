@@ -201,6 +201,22 @@ def _meta_json(path: Path, meta: dict[str, Any], key: str, default: str) -> Any:
         raise UsageError(f"{path}: meta {key!r} is not valid JSON ({exc}; a damaged store?)") from None
 
 
+def _read_meta(path: Path, conn: sqlite3.Connection) -> tuple[list[str], dict[str, Any]]:
+    """The store's columns and identity from its ``meta`` table (UsageError naming the store and
+    the key if that table is not what :func:`create_store` writes)."""
+    with _file_errors(path):
+        meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    if meta.get("format") != FORMAT:
+        raise UsageError(f"{path}: not a {FORMAT} store (format {meta.get('format')!r})")
+    columns = _meta_json(path, meta, "columns", "[]")
+    if not isinstance(columns, list) or not columns or not all(isinstance(c, str) for c in columns):
+        raise UsageError(f"{path}: meta 'columns' is missing or not a list of column names (a damaged store?)")
+    identity = _meta_json(path, meta, "identity", "{}")
+    if not isinstance(identity, dict):
+        raise UsageError(f"{path}: meta 'identity' is not a JSON object (a damaged store?)")
+    return columns, identity
+
+
 class SweepStore:
     """An open store (see the module's docstring). Use :func:`create_store` / :func:`open_store`."""
 
@@ -208,18 +224,11 @@ class SweepStore:
         self.path = path
         self.conn = conn
         self.writable = writable
-        with _file_errors(path):
-            meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-        if meta.get("format") != FORMAT:
-            raise UsageError(f"{path}: not a {FORMAT} store (format {meta.get('format')!r})")
-        columns = _meta_json(path, meta, "columns", "[]")
-        if not isinstance(columns, list) or not columns or not all(isinstance(c, str) for c in columns):
-            raise UsageError(f"{path}: meta 'columns' is missing or not a list of column names (a damaged store?)")
-        identity = _meta_json(path, meta, "identity", "{}")
-        if not isinstance(identity, dict):
-            raise UsageError(f"{path}: meta 'identity' is not a JSON object (a damaged store?)")
-        self._columns: list[str] = columns
-        self._identity: dict[str, Any] = identity
+        try:
+            self._columns, self._identity = _read_meta(path, conn)
+        except BaseException:
+            conn.close()
+            raise
 
     # -- reading -----------------------------------------------------------------------------------------------
 
@@ -442,7 +451,7 @@ def open_store(directory: str | Path, *, readonly: bool = False) -> SweepStore:
     if not path.is_file():
         if path.is_dir():
             raise IsADirectoryError(f"{path}: expected a results store (a file), found a directory")
-        if path.exists():  # SQLite would block on a FIFO
+        if path.exists():  # a FIFO or a device (SQLite would only say "disk I/O error")
             raise UsageError(f"{path}: not a regular file; expected a results store")
         raise FileNotFoundError(f"{path}: no such results store")
     if not readonly:

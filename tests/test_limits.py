@@ -169,12 +169,14 @@ def write_chain(directory: Path, n: int) -> Path:
 
 
 def test_extends_chain_up_to_the_limit_loads(tmp_path: Path) -> None:
-    # MAX_EXTENDS configs in all: MAX_EXTENDS - 1 of ours and the shipped one they end in
+    # MAX_EXTENDS configs in all: ours, then the shipped hallway-v2 and the hallway-v1 it extends
     assert load_config(write_chain(tmp_path, MAX_EXTENDS - 2)).name == "chained"
 
 
 def test_extends_chain_beyond_the_limit(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match=rf"extends: a chain of more than {MAX_EXTENDS} configs .*MAX_EXTENDS"):
+    with pytest.raises(
+        ConfigError, match=rf"c{MAX_EXTENDS - 1}\.yaml: extends: a chain of more than {MAX_EXTENDS} configs .*c0\.yaml"
+    ):
         load_config(write_chain(tmp_path, MAX_EXTENDS))
 
 
@@ -310,7 +312,7 @@ def test_read_regular_file_limits(tmp_path: Path) -> None:
     path.write_bytes(b"x" * 11)
     with pytest.raises(ValueError, match=r"f: 11 bytes; at most 10$"):
         read_regular_file(path, 10, limit="at most 10")
-    with pytest.raises(ValueError, match=r": not a regular file \(a directory\)"):
+    with pytest.raises(IsADirectoryError):
         read_regular_file(tmp_path, 10, limit="")
     with pytest.raises(FileNotFoundError):
         read_regular_file(tmp_path / "missing", 10, limit="")
