@@ -16,7 +16,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mirl_env.files import atomic_open
+from mirl_env.files import InputLimitError, atomic_open, read_regular_file
 from mirl_learn.errors import MissingDependencyError, UsageError
 from mirl_learn.store import STORE_NAME, create_store, open_store, store_path
 
@@ -170,7 +170,8 @@ def parse_results_csv(
 ) -> tuple[list[str], list[list[str]], int | None]:
     """The header and rows of a results CSV, each row checked: ``(header, rows, torn)``.
 
-    A last line without its newline (as many tools write a file's end) is a row like any
+    The file must be a regular one of at most :data:`MAX_CSV_BYTES` bytes. A last line without
+    its newline (as many tools write a file's end) is a row like any
     other when it is complete. One that is cut short, with fewer fields than the header or
     a quote that is never closed (a write that was interrupted), is refused, naming its
     line; with ``skip_torn_last_line`` it is left out and its line number returned as
@@ -184,9 +185,10 @@ def parse_results_csv(
     others.
     """
     path = Path(path)
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise UsageError(f"{path}: {path.stat().st_size} bytes; results tables are limited to {MAX_CSV_BYTES} bytes")
-    data = path.read_bytes()
+    try:
+        data = read_regular_file(path, MAX_CSV_BYTES, limit=f"results tables are limited to {MAX_CSV_BYTES:,} bytes")
+    except InputLimitError as exc:
+        raise UsageError(str(exc)) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
