@@ -37,7 +37,9 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str
 
 def assert_one_line_error(code: int, stdout: str, err: str, *needles: str) -> None:
     assert code == 2, err
-    assert len(err.strip().splitlines()) == 1, err
+    errors = [line for line in err.strip().splitlines() if ": warning: " not in line]  # e.g. a log cut short
+    assert len(errors) == 1, err
+    assert errors[0].startswith("mirl "), err
     assert "Traceback" not in err
     assert not stdout.strip()
     for needle in needles:

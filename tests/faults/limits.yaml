@@ -148,10 +148,12 @@
 
 - id: spec-shipped-ok
   area: spec
-  note: every shipped sweep spec still loads
+  note: every shipped sweep spec still loads (from the repository root, where their model paths start)
   python: |
+    import os
     from mirl_env.maps import config_dir
     from mirl_learn.sweep import load_spec
+    os.chdir(config_dir().parent)
     specs = sorted((config_dir() / "sweeps").glob("*.yaml"))
     assert specs, "no shipped specs found"
     for path in specs:
