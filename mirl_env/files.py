@@ -31,7 +31,10 @@ def atomic_open(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
             os.fsync(fh.fileno())
         os.replace(tmp, out)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        # the error that stopped the write is the one to report: on a read-only disk even
+        # removing a file that was never made fails (EROFS, not ENOENT)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
         raise
 
 

@@ -390,7 +390,7 @@ def create_store(
     path = store_path(directory)
     tmp = directory / f".{STORE_NAME}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
-        with _file_errors(tmp):
+        with _file_errors(path):  # the store the user asked for, not its temporary name
             conn = sqlite3.connect(tmp, isolation_level=None)
             try:
                 conn.execute("PRAGMA journal_mode = WAL")

@@ -46,9 +46,11 @@ import hashlib
 import importlib.metadata
 import importlib.util
 import json
+import signal
 import subprocess
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -153,11 +155,25 @@ def _refusal(store: SweepStore, identity: dict[str, Any]) -> str:
     return f"{store.path} holds the results of another sweep: {'; '.join(diffs[:3])}{more}; {fix}"
 
 
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """An OSError of making or writing ``path`` (a read-only or full disk, a file in the way) as
+    UsageError naming it."""
+    try:
+        yield
+    except OSError as exc:
+        raise UsageError(
+            f"{path}: cannot write it ({exc.strerror or exc}); is it on a writable disk with room?"
+        ) from None
+
+
 def _open(directory: Path, columns: list[str], identity: dict[str, Any], force: bool) -> SweepStore:
     """The sweep's store in ``directory``: a new one, the one there, or one imported from a
     ``results.csv`` of before the store; refused (UsageError) if its identity differs, unless ``force``."""
     if directory.exists() and not directory.is_dir():
         raise NotADirectoryError(f"{directory}: --out must be a directory; this is a file")
+    with _writing(directory):
+        directory.mkdir(parents=True, exist_ok=True)
     if store_path(directory).exists():
         store = open_store(directory)
     elif (directory / "results.csv").is_file():
@@ -236,6 +252,27 @@ class _Claims:
 _POLL_SECONDS = 0.5
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM (``kill``, a scheduler's stop) stops the sweep as Ctrl-C does: KeyboardInterrupt,
+    so the trials in flight are dropped, the finished ones are in the store and the claims are
+    released (``mirl sweep`` exits 130, "interrupted"). Only in the main thread, and only where
+    SIGTERM has no handler already."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@_sigterm_interrupts()
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -255,7 +292,9 @@ def run_sweep(
     processes), ``failed`` (of those run here), ``seconds``.
 
     Raises UsageError before running anything if ``out`` holds another sweep's results
-    (another identity, :func:`sweep_identity`) unless ``force_identity``.
+    (another identity, :func:`sweep_identity`) unless ``force_identity``; UsageError naming the
+    file if one cannot be written (a read-only or full disk), every row written until then kept.
+    SIGTERM stops it as Ctrl-C does (KeyboardInterrupt), claims released.
     """
     check_backend(backend, workers)
     directory = Path(out)
@@ -271,7 +310,7 @@ def run_sweep(
         spec_text = yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False)
         spec_file = directory / "spec.yaml"
         if not spec_file.is_file() or spec_file.read_text(encoding="utf-8") != spec_text:
-            with atomic_open(spec_file) as fh:
+            with _writing(spec_file), atomic_open(spec_file) as fh:
                 fh.write(spec_text.encode())
         settled = store.settled(retry=retry)
         todo = [t for t in everything if t.trial_id not in settled]
@@ -333,5 +372,6 @@ def export_results(directory: str | Path, path: str | Path | None = None, *, for
         columns = list(rows[0]) if rows else parse_results_csv(directory / "results.csv")[0]
     if target.is_dir():
         raise IsADirectoryError(f"{target}: a directory; give the file to write")
-    n = write_csv(target, columns, rows) if format == "csv" else write_parquet(target, columns, rows)
+    with _writing(target):
+        n = write_csv(target, columns, rows) if format == "csv" else write_parquet(target, columns, rows)
     return {"rows": n, "path": str(target)}

@@ -34,7 +34,11 @@ def _watch_parent(parent: int) -> None:
 def _exit_with_parent(parent: int) -> None:
     """Initializer of the pool's workers: a worker dies with the sweep that started it (no
     orphan goes on computing after a SIGKILL). Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``;
-    elsewhere a thread that watches the parent pid."""
+    elsewhere a thread that watches the parent pid. Ctrl-C (SIGINT, sent to the whole
+    process group) is left to the sweep, which stops its workers; SIGTERM ends a worker
+    (not the sweep's handler, inherited through fork)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
@@ -85,8 +89,17 @@ class _Pool(_Runner):
         return [f.result() for f in done]
 
     def __exit__(self, exc_type: object, *exc: object) -> None:
-        # on an error or Ctrl-C: do not wait for the trials in flight (their rows would be lost anyway)
-        self.pool.shutdown(wait=exc_type is None, cancel_futures=exc_type is not None)
+        if exc_type is None:
+            self.pool.shutdown(wait=True)
+            return
+        # on an error or Ctrl-C: stop the workers now, rather than wait for the trials in flight
+        # and those queued for them (their rows would be lost anyway)
+        workers = list((self.pool._processes or {}).values())
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for w in workers:
+            w.kill()
+        for w in workers:
+            w.join()
 
 
 class _Ray(_Runner):
