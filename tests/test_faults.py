@@ -52,3 +52,15 @@ def test_the_judge_can_fail(tmp_path: Path) -> None:
         {**base, "cli": ["demo", "--config", "nowhere.yaml"], "expect": "error", "match": "nowhere"}
     )
     assert cli_ok.verdict == "clear error", cli_ok.detail
+
+
+def test_an_isolated_run_survives_a_case_that_kills_its_process(tmp_path: Path) -> None:
+    """With --isolate a case that exhausts its memory, or dies, is a traceback and the run goes on."""
+    (tmp_path / "t.yaml").write_text(
+        "- {id: greedy, area: cli, python: 'b = bytearray(16 << 30)', expect: ok}\n"
+        "- {id: suicide, area: cli, python: 'import os; os.kill(os.getpid(), 9)', expect: ok}\n"
+        "- {id: fine, area: cli, python: 'x = 1', expect: ok}\n"
+    )
+    cases = corpus.load_cases(tmp_path)
+    verdicts = [corpus.run_isolated(c, cases=tmp_path).verdict for c in cases]
+    assert verdicts == ["traceback", "traceback", "held"]

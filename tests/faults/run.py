@@ -3,6 +3,11 @@
     python tests/faults/run.py                 # every case, counts by verdict and by area
     python tests/faults/run.py -k spec -v      # the cases whose id or area contains "spec", one line each
     python tests/faults/run.py --json out.json # the verdicts as JSON
+    python tests/faults/run.py --isolate       # each case in a process of its own (4 GiB, 60 s)
+
+``--isolate`` is for judging code that may not survive a case (an older commit, through
+``PYTHONPATH``): a case that exhausts its memory or dies is a ``traceback``, one that runs
+past its time a ``hang``, and the run goes on.
 
 Each ``tests/faults/*.yaml`` holds a list of cases (docs/threat-model.md says what each kind
 of input is promised). A case runs in-process in a fresh temporary directory, its working
@@ -282,6 +287,30 @@ def _judge(case: dict[str, Any], namespace: dict[str, Any], marker: Path) -> Out
     return Outcome(case, "clear error" if wants_error else "held", detail)
 
 
+def run_isolated(case: dict[str, Any], memory: int = 4 << 30, cases: Path = CASES) -> Outcome:
+    """:func:`run_case` in a child process capped at ``memory`` bytes of address space."""
+    import resource
+    import subprocess
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
+
+    timeout = float(case.get("timeout", 60)) + 30  # the child's own alarm first; this for a child stuck in C
+    with tempfile.TemporaryDirectory(prefix="mirl-fault-run-") as tmp:
+        out = Path(tmp) / "verdict.json"
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--case", case["id"], "--json", str(out)]
+        cmd += ["--cases", str(cases)]
+        try:
+            proc = subprocess.run(cmd, preexec_fn=limit, capture_output=True, text=True, timeout=timeout, check=False)
+        except subprocess.TimeoutExpired:
+            return Outcome(case, "hang", f"still running after {timeout:g} s (killed)")
+        if out.is_file():
+            row = json.loads(out.read_text(encoding="utf-8"))[0]
+            return Outcome(case, row["verdict"], row["detail"])
+        last = (proc.stderr.strip().splitlines() or [f"exit {proc.returncode}"])[-1]
+        return Outcome(case, "traceback", f"the process died (exit {proc.returncode}): {last[:200]}")
+
+
 def summary(outcomes: list[Outcome]) -> str:
     """Counts by verdict, by area and verdict, and the cases that failed on the base commit."""
     by = Counter(o.verdict for o in outcomes)
@@ -302,23 +331,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-k", default="", help="only cases whose id or area contains this")
     parser.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     parser.add_argument("--json", default=None, help="write the verdicts to this JSON file")
+    parser.add_argument("--isolate", action="store_true", help="each case in a child process (4 GiB)")
+    parser.add_argument("--cases", default=str(CASES), help="the folder of case files (default tests/faults)")
+    parser.add_argument("--case", default=None, help=argparse.SUPPRESS)  # one case by id (the child's)
     args = parser.parse_args(argv)
     try:
-        cases = [c for c in load_cases() if args.k in c["id"] or args.k == c["area"]]
+        cases = [c for c in load_cases(Path(args.cases)) if args.k in c["id"] or args.k == c["area"]]
+        if args.case is not None:
+            cases = [c for c in cases if c["id"] == args.case]
     except CorpusError as exc:
         print(f"faults: error: {exc}", file=sys.stderr)
         return 2
     outcomes = []
     for case in cases:
         try:
-            outcome = run_case(case)
+            outcome = run_isolated(case, cases=Path(args.cases)) if args.isolate else run_case(case)
         except Exception as exc:  # the harness's own fault (a bad setup): say which case
             outcome = Outcome(case, "traceback", f"harness: {type(exc).__name__}: {exc}")
             traceback.print_exc()
         outcomes.append(outcome)
-        if args.verbose or not outcome.good:
+        if args.case is None and (args.verbose or not outcome.good):
             print(f"{outcome.verdict:>14}  {case['id']}  ({case['_file']}): {outcome.detail}", flush=True)
-    print(summary(outcomes))
+    if args.case is None:
+        print(summary(outcomes))
     if args.json:
         rows = [
             {"id": o.case["id"], "area": o.case["area"], "verdict": o.verdict, "detail": o.detail} for o in outcomes
