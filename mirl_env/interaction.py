@@ -11,7 +11,7 @@ triggers with whom (``partners[pose, pose']``), each strategy's macro padded wit
 the length of each profile's macro, the cooldown, and which first action identifies which
 strategy. The scalar stepper (:class:`mirl_env.world.PatrolWorld`), the batch stepper
 (:class:`mirl_env.batch.BatchPatrol`) and L's reading of its sightings
-(``mirl_learn.observations``) all read this one rule.
+(``mirl_learn.learners.observations``) all read this one rule.
 """
 
 from __future__ import annotations

@@ -68,9 +68,9 @@ from mirl_env.constants import GOAL, HALLWAY, N_HEADINGS, PATROLLER_CELLS, START
 from mirl_env.maps import GridMap, load_map, map_from_text, office_floor
 from mirl_env.rollout import demonstrations
 from mirl_env.world import world_model
-from mirl_learn.maxent import maxent_irl
-from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.solvers import soft_value_iteration, state_visitation, value_iteration
+from mirl_learn.learners.maxent import maxent_irl
+from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
+from mirl_learn.learners.solvers import soft_value_iteration, state_visitation, value_iteration
 
 FLOORS = [(18, 18), (35, 35), (60, 60), (100, 100), (160, 160), (210, 210)]
 #: The held-out ring corridors: (width, height, lanes, seed); 792 and 2,980 patroller states.

@@ -21,7 +21,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from mirl_learn.sweep import SweepSpec, run_sweep  # noqa: E402
+from mirl_learn.experiments.sweep import SweepSpec, run_sweep  # noqa: E402
 
 
 def main() -> None:

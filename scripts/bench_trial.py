@@ -12,7 +12,7 @@ The two planners face the same episodes (the same seeds) in the same run.
 
 Then, for each learner (``--learners``: maxent, mirl, mirl-interaction, mirl-em) and
 setting, the median wall time of one fit: ``learn`` on what L sees from S in the first
-``observe_steps`` steps of the same seeds (:func:`mirl_learn.observations.watch_from_start`),
+``observe_steps`` steps of the same seeds (:func:`mirl_learn.learners.observations.watch_from_start`),
 the fit a trial makes when it first decides (a trial that waits refits every
 ``relearn_every`` steps on its longer record, so its ``learn s`` may hold several fits).
 
@@ -40,9 +40,9 @@ import time  # noqa: E402
 from collections import Counter  # noqa: E402
 
 from mirl_env.world import resolve_config, world_model  # noqa: E402
-from mirl_learn.methods import get_method  # noqa: E402
-from mirl_learn.observations import watch_from_start  # noqa: E402
-from mirl_learn.trial import run_trial  # noqa: E402
+from mirl_learn.learners.observations import watch_from_start  # noqa: E402
+from mirl_learn.subject.methods import get_method  # noqa: E402
+from mirl_learn.subject.trial import run_trial  # noqa: E402
 
 METHODS = ("known-policy", "mirl-interaction")
 LEARNERS = ("maxent", "mirl", "mirl-interaction", "mirl-em")

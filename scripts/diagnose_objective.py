@@ -5,7 +5,7 @@
 
 For each observability and seed, L watches from S for ``--observe-steps`` steps (a
 ``PatrolWorld`` with L holding still) and, for each patroller, mIRL*'s objective
-(:class:`mirl_learn.mirl.StarObjective`, the paper's Lagrangian-gradient norm with the
+(:class:`mirl_learn.learners.mirl.StarObjective`, the paper's Lagrangian-gradient norm with the
 noise and scale corrections) is evaluated
 
 * at the MaxEnt start (the weights mIRL* starts from),
@@ -15,7 +15,7 @@ noise and scale corrections) is evaluated
 beside the agreement of each point's greedy policy with the true policy over the poses,
 and the same for the fix: the global search (a quasi-random screen, then the kept-best
 search) and its end checked against the start by the sightings' log-likelihood
-(:class:`mirl_learn.em.SightingCheck`, shown as ``loglik``: higher is better).
+(:class:`mirl_learn.learners.em.SightingCheck`, shown as ``loglik``: higher is better).
 It prints, per fit: the objective and agreement at the start, at the search's end and at
 the truth, and the Spearman rank correlation between objective and agreement over the
 points the search evaluated (negative: a lower objective means a better policy, as it
@@ -34,11 +34,11 @@ import numpy as np
 from scipy import stats
 
 from mirl_env.world import WorldModel, resolve_config, world_model
-from mirl_learn.em import SightingCheck
-from mirl_learn.maxent import maxent_irl
-from mirl_learn.metrics import policy_agreement
-from mirl_learn.mirl import StarObjective, search_weights
-from mirl_learn.observations import Observations, watch_from_start
+from mirl_learn.learners.chains import SightingCheck
+from mirl_learn.learners.maxent import maxent_irl
+from mirl_learn.learners.metrics import policy_agreement
+from mirl_learn.learners.mirl import StarObjective, search_weights
+from mirl_learn.learners.observations import Observations, watch_from_start
 
 
 def diagnose(model: WorldModel, obs: Observations, n: int, max_evaluations: int) -> dict | None:

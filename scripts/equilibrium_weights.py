@@ -11,7 +11,7 @@ policies two sets of weights are compared:
 * ``distance``, the paper's (Eq. 11 as mIRL*+Interaction computes them during its search):
   ``exp(-d_e)`` with ``d_e`` the L1 distance between projected and observed visitation
   per observation step;
-* ``evidence`` (:func:`mirl_learn.evidence.equilibrium_evidence`): the posterior from
+* ``evidence`` (:func:`mirl_learn.learners.evidence.equilibrium_evidence`): the posterior from
   each candidate's particle-filter likelihood of the whole sighting record.
 
 It prints, split by whether L saw an interaction (then the candidates are what it saw),
@@ -33,9 +33,9 @@ import numpy as np
 
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
-from mirl_learn.evidence import equilibrium_evidence, evidence_weights
-from mirl_learn.mirl import mirl_interaction
-from mirl_learn.observations import Observations, from_sightings
+from mirl_learn.learners.evidence import equilibrium_evidence, evidence_weights
+from mirl_learn.learners.mirl import mirl_interaction
+from mirl_learn.learners.observations import Observations, from_sightings
 
 
 def watch(model: WorldModel, observability: float, steps: int, seed: int) -> tuple[Observations, int]:

@@ -15,7 +15,7 @@ layout). It prints one JSON object: per patroller the number of trajectories, th
 transitions.
 
 ``--mce MDP.npz`` runs ``imitation.algorithms.mce_irl.MCEIRL`` on the patroller MDP that
-``TabularMDP.save_npz`` wrote (e.g. of ``mirl_learn.mdp.patroller_mdp(model, horizon=20)``), with the
+``TabularMDP.save_npz`` wrote (e.g. of ``mirl_learn.learners.mdp.patroller_mdp(model, horizon=20)``), with the
 trajectories of ``--agent`` (default: the first) as demonstrations. **imitation's MCE IRL learns a
 state-only reward r(s)**: its reward net sees only the state's row of the observation matrix (here the
 identity, so r is a table over states), and its soft value iteration adds ``reward[:, None]`` to Q, so a

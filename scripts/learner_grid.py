@@ -8,11 +8,11 @@
     .venv/bin/python scripts/learner_grid.py compare BEFORE AFTER --methods M [M ...] [--metrics ...] [--markdown FILE]
 
 ``run``: for each observability, observation time and seed, L watches from S for that many
-steps while it holds still (:func:`mirl_learn.observations.watch_from_start`, the episode
+steps while it holds still (:func:`mirl_learn.learners.observations.watch_from_start`, the episode
 seeded by the seed), and every method fits a model of the patrollers *from the same
 observations* (paired), each once with the transition model the config tells L
 (``given``) and once with L's estimate of it from the same sightings (``estimated``,
-:func:`mirl_learn.dynamics.estimated_model`, made once per observation window and shared
+:func:`mirl_learn.learners.dynamics.estimated_model`, made once per observation window and shared
 by the methods; its time is a column of its own and counted in ``total_s``). The methods
 are fitted through the registry (``get_method(name).learn``), so a new learner enters the
 grid by name. By default the seeds are the 100 from 2,000,000 on, held out: the learners
@@ -23,16 +23,16 @@ were tuned on other episodes (seeds from 0 in the tests and the diagnosis script
 (whatever model L fitted with):
 
 * ``agreement_<patroller>``, ``agreement_mean``: the share of all poses where the learned
-  policy picks the true action (:func:`mirl_learn.metrics.policy_agreement`);
+  policy picks the true action (:func:`mirl_learn.learners.metrics.policy_agreement`);
   ``agreement_seen_*``: the same over the poses on the cells L sees (``Obs(S)``);
 * ``lba_joint``: the learned behaviour accuracy, interaction states included
-  (:func:`mirl_learn.metrics.behaviour_accuracy`);
+  (:func:`mirl_learn.learners.metrics.behaviour_accuracy`);
 * ``eq_identified``, ``eq_entropy``: whether the most weighted candidate equilibrium is the
   true one and the entropy (nats) of the candidates' weights
-  (:func:`mirl_learn.metrics.equilibrium_identification`; empty for a method without
+  (:func:`mirl_learn.learners.metrics.equilibrium_identification`; empty for a method without
   candidates); ``interaction_seen``: whether L saw an interaction in its window;
 * ``pred_<k>`` for k = 1, 5, 10, 20: prediction. At the end of the window L's belief is set
-  up as the planner sets it up (a :class:`~mirl_learn.projection.Tracker` of the learned
+  up as the planner sets it up (a :class:`~mirl_learn.learners.projection.Tracker` of the learned
   model from each patroller's last sighting, conditioned on what L did not see until
   then), forecast 20 steps on; ``pred_k`` is the probability the forecast puts on the
   patrollers' true cells k steps after the window, averaged over the patrollers. The true
@@ -92,13 +92,13 @@ import numpy.typing as npt
 
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
-from mirl_learn.dynamics import estimated_model, with_noise
-from mirl_learn.learned import Learned
-from mirl_learn.methods import available_methods, get_method
-from mirl_learn.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement, wilson
-from mirl_learn.observations import Observations, watch_from_start
-from mirl_learn.planning import PlanningPolicy
-from mirl_learn.projection import Tracker
+from mirl_learn.learners.dynamics import estimated_model, with_noise
+from mirl_learn.learners.learned import Learned
+from mirl_learn.learners.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement, wilson
+from mirl_learn.learners.observations import Observations, watch_from_start
+from mirl_learn.learners.projection import Tracker
+from mirl_learn.subject.methods import available_methods, get_method
+from mirl_learn.subject.planning import PlanningPolicy
 
 #: The grid's defaults (issue 12's "Done when").
 DEFAULT_CONFIG = "hallway-v1"
@@ -191,7 +191,7 @@ def true_model(config: str) -> WorldModel:
 
 def true_future(model: WorldModel, observability: float, steps: int, seed: int) -> npt.NDArray[np.int64]:
     """``poses[t, n]``, (steps + 1, N): the patrollers' true poses at t = 0..steps of the
-    episode :func:`~mirl_learn.observations.watch_from_start` watches (the same world, the
+    episode :func:`~mirl_learn.learners.observations.watch_from_start` watches (the same world, the
     same seed, L holding still), continued past its window."""
     world = PatrolWorld(model, observability=observability)
     world.reset(np.random.default_rng(seed))
@@ -232,7 +232,7 @@ def prediction(
     """``pred[k]`` for k in :data:`HORIZONS`: the probability L's forecast from the end of
     the window (t = ``obs.n_steps``) puts on each patroller's true cell k steps later,
     averaged over the patrollers; and whether the filter stayed consistent. The belief is
-    set up as the planner sets it up (:meth:`~mirl_learn.projection.Tracker.from_sightings`)."""
+    set up as the planner sets it up (:meth:`~mirl_learn.learners.projection.Tracker.from_sightings`)."""
     t = obs.n_steps
     tracker = Tracker.from_sightings(model_L, learned, obs, n_particles=particles, rng=rng, now=t)
     tracker.run(t - tracker.t, watched_cells=model_L.visible_patroller_cells(observability), condition_until=t)
@@ -259,7 +259,7 @@ def run_window(w: Window, settings: Settings) -> list[Row]:
     if not (obs.sightings[seen] == truth[: w.steps + 1].T[seen]).all():
         raise RuntimeError(
             f"the continued episode (seed {w.seed}) is not the one watch_from_start watched: "
-            "mirl_learn.observations.watch_from_start has changed how it builds its world"
+            "mirl_learn.learners.observations.watch_from_start has changed how it builds its world"
         )
     agents = model.agents
     estimate: tuple[WorldModel, Any, float] | None = None
@@ -508,7 +508,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"learner_grid: {n}", file=sys.stderr)
     dynamics = list(dict.fromkeys(args.dynamics))
     config = cfg.name
-    dump = cfg.model_dump(mode="json", exclude={"map"})  # the sweeps' config identity (mirl_learn.sweep)
+    dump = cfg.model_dump(mode="json", exclude={"map"})  # the sweeps' config identity (mirl_learn.experiments.sweep)
     config_hash = hashlib.sha256(json.dumps(dump, sort_keys=True).encode()).hexdigest()[:16]
     model = true_model(args.config)
     header = columns(model.agents)

@@ -18,7 +18,7 @@ import numpy as np
 from imitation_venv import imitation_python, run_imitation
 
 import mirl_env
-from mirl_learn.mdp import patroller_mdp
+from mirl_learn.learners.mdp import patroller_mdp
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -27,8 +27,8 @@ from pathlib import Path
 
 from scipy import stats
 
-from mirl_learn.metrics import wilson
-from mirl_learn.results import read_results
+from mirl_learn.experiments.results import read_results
+from mirl_learn.learners.metrics import wilson
 
 Point = tuple[str, str, str, str]  # config, observability, observe_steps, max_steps
 

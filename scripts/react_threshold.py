@@ -20,8 +20,8 @@ import sys
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
-from mirl_learn.metrics import wilson
-from mirl_learn.trial import run_trial
+from mirl_learn.learners.metrics import wilson
+from mirl_learn.subject.trial import run_trial
 
 
 def _setting(text: str) -> tuple[float, int]:

@@ -20,8 +20,8 @@ from concurrent.futures import ProcessPoolExecutor
 from scipy import stats
 
 from mirl_env.world import resolve_config, world_model
-from mirl_learn.results import read_results
-from mirl_learn.trial import run_trial
+from mirl_learn.experiments.results import read_results
+from mirl_learn.subject.trial import run_trial
 
 
 def _one(job: tuple[str, str, float | None, int, int]) -> tuple[int, int]:

@@ -1,12 +1,12 @@
 #!/usr/bin/env python
-"""Train and compare the RL baselines (thin: the work is in mirl_learn.rl and mirl_learn.sweep).
+"""Train and compare the RL baselines (thin: the work is in mirl_learn.bridges.rl and mirl_learn.experiments.sweep).
 
     scripts/train_rl.py train --algo ppo --timesteps 200000 --observability 0.3 --out runs/rl/ppo
         the same as `mirl train-rl ...` (same options)
     scripts/train_rl.py compare --methods mirl-interaction known-policy random --seeds 100 \\
         --observability 0.3 --model runs/rl/ppo --out docs/results/rl-baselines-trials.csv
         each method (and `rl` with each --model) on episode seeds 0..N-1, through the sweep's
-        trial runner (mirl_learn.rl.trial_outcomes); writes every trial's sweep row (plus its
+        trial runner (mirl_learn.bridges.rl.trial_outcomes); writes every trial's sweep row (plus its
         model) as CSV and a summary with 95% Wilson intervals as JSON beside it
     scripts/train_rl.py evaluate runs/rl/ppo --episodes 200 --seed 1
         evaluate_rl (evaluate_policy plus our outcome rates) as one JSON object
@@ -18,7 +18,7 @@
         the exact McNemar test of each model against each baseline
     scripts/train_rl.py demos --config hallway-v2 --method known-policy --observability 1.0 \
         --episodes 200 --stack 8 --stack-stride 4 --out runs/rl-demos/known-policy-1.0.npz
-        a demonstration file (mirl_learn.rl.demos) for `train-rl --demonstrations`: trials
+        a demonstration file (mirl_learn.bridges.rl.demos) for `train-rl --demonstrations`: trials
         0..N-1 of the method from t = 0, its successes kept; with --watch LEARNER (and
         --watch-pool, --watch-pool-seed, the --watch-* options of train-rl) the inputs hold
         the hybrid agent's projected watch, from a pool of the learner's fits
@@ -37,9 +37,7 @@ import sys
 from pathlib import Path
 
 from mirl_env.files import atomic_open
-from mirl_learn.cli import main as mirl_main
-from mirl_learn.errors import UsageError
-from mirl_learn.rl import (
+from mirl_learn.bridges.rl import (
     BASELINES,
     evaluate_baseline,
     evaluate_rl,
@@ -48,6 +46,8 @@ from mirl_learn.rl import (
     summarise,
     trial_outcomes,
 )
+from mirl_learn.cli import main as mirl_main
+from mirl_learn.errors import UsageError
 
 
 def compare(argv: list[str]) -> int:
@@ -244,9 +244,9 @@ def curve(argv: list[str]) -> int:
 def demos(argv: list[str]) -> int:
     import time
 
-    from mirl_learn.rl.cli import add_watch_options, watch_options
-    from mirl_learn.rl.demos import collect_demonstrations, save_demonstrations
-    from mirl_learn.rl.watch import check_watch, fit_pool
+    from mirl_learn.bridges.rl.demos import collect_demonstrations, save_demonstrations
+    from mirl_learn.bridges.rl.watch import check_watch, fit_pool
+    from mirl_learn.cli.rl import add_watch_options, watch_options
 
     p = argparse.ArgumentParser(prog="train_rl.py demos")
     p.add_argument("--config", default="hallway-v2")

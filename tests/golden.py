@@ -32,9 +32,11 @@ History of the v0 table (each regeneration a deliberate change):
   paper's gradient-free search;
 * made again when the expected seen features came to count only the moves L tells apart: 8
   office learner rows (4 mirl, 4 mirl-interaction) changed by a pose or so of agreement, no
-  outcome;
-* made again when the objective's sightings check and the screen's directions came in with
-  the global search (see ``V0_REMADE`` below for the measured change).
+  outcome.
+
+The v0 spec pins ``search: paper`` for mirl and mirl-interaction (the table predates the
+global search, which became their default since) and ``subject: {planner: routes}`` (it
+predates the reacting subject): both take the code paths the table was made on.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from mirl_learn.sweep import Trial, load_spec, run_one, trials
+from mirl_learn.experiments.sweep import Trial, load_spec, run_one, trials
 
 DATA = Path(__file__).parent / "data"
 #: The tables by name: their directory (spec.yaml, results.csv).

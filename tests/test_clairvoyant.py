@@ -1,4 +1,4 @@
-"""The clairvoyant bound (mirl_learn.clairvoyant, the ``clairvoyant`` method, the trial's ``bound``).
+"""The clairvoyant bound (mirl_learn.subject.clairvoyant, the ``clairvoyant`` method, the trial's ``bound``).
 
 What the bound rests on: the patrollers' trajectories do not depend on L; the recorded
 future is what the real episode did (patrollers and the outcomes of L's noisy actions);
@@ -19,13 +19,13 @@ from mirl_env.constants import Action
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn import plots
-from mirl_learn.clairvoyant import EpisodeFuture, realised_future, undetected_route
 from mirl_learn.errors import UsageError
-from mirl_learn.methods import Clairvoyant, get_method
-from mirl_learn.paths import shortest_path_policy
-from mirl_learn.results import BOUND_COLUMNS, bound_values, result_columns
-from mirl_learn.subject import SubjectDriver, SubjectSettings
-from mirl_learn.trial import run_trial
+from mirl_learn.experiments.results import BOUND_COLUMNS, bound_values, result_columns
+from mirl_learn.subject.clairvoyant import EpisodeFuture, realised_future, undetected_route
+from mirl_learn.subject.methods import Clairvoyant, get_method
+from mirl_learn.subject.paths import shortest_path_policy
+from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
+from mirl_learn.subject.trial import run_trial
 
 # A tiny world: one patroller on a 1-wide corridor of five cells, G at its east end, S in a
 # side room below its fourth cell (at one end of the corridor itself L could never get past

@@ -336,7 +336,7 @@ def test_config_with_relative_map_path_works(
 def test_user_errors_are_one_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
 ) -> None:
-    from mirl_learn.results import result_columns
+    from mirl_learn.experiments.results import result_columns
 
     header = ",".join(result_columns(["patroller_0", "patroller_1"]))
     for name in ("dir", "empty", "foreign", "torn", "garbage"):

@@ -16,12 +16,12 @@ import pytest
 from mirl_env.logs import read_episode_log
 from mirl_env.maps import config_dir, load_map
 from mirl_env.world import resolve_config
+from mirl_learn.bridges.rl.artifacts import ENV_JSON_FORMAT, world_identity
 from mirl_learn.cli import main
 from mirl_learn.errors import SpecError
-from mirl_learn.results import read_results
-from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, world_identity
-from mirl_learn.store import store_path
-from mirl_learn.sweep import load_spec, run_sweep
+from mirl_learn.experiments.results import read_results
+from mirl_learn.experiments.store import store_path
+from mirl_learn.experiments.sweep import load_spec, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE = ROOT / "docs" / "results" / "time-limit-hallway-40" / "results.csv"
@@ -255,7 +255,7 @@ def test_every_shipped_spec_loads_from_the_repository_root(monkeypatch: pytest.M
 
 
 def test_run_sweep_checks_a_spec_that_did_not_come_from_a_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mirl_learn.sweep import SweepSpec
+    from mirl_learn.experiments.sweep import SweepSpec
 
     monkeypatch.chdir(tmp_path)
     spec = SweepSpec.model_validate(

@@ -7,7 +7,7 @@ import pytest
 from test_search import _watch
 
 from mirl_env.model import action_noise
-from mirl_learn.dynamics import estimate_noise, estimated_model
+from mirl_learn.learners.dynamics import estimate_noise, estimated_model
 
 
 @pytest.mark.parametrize(
@@ -54,8 +54,8 @@ def test_a_trial_with_estimated_dynamics_plans_with_the_estimate() -> None:
     stall at 0.9), ``dynamics: estimated`` replaces what L was told: the trial notes the
     estimate, and L's model of the patrollers is a stalling one."""
     from mirl_env.world import PatrolWorld, resolve_config, world_model
-    from mirl_learn.methods import get_method
-    from mirl_learn.subject import SubjectDriver, SubjectSettings
+    from mirl_learn.subject.methods import get_method
+    from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
 
     model = world_model(resolve_config(None, "hallway-v2-misspecified", observability=1.0))
     assert model.model_noise[0, 0] == pytest.approx(0.67)
@@ -75,7 +75,7 @@ def test_a_trial_with_estimated_dynamics_plans_with_the_estimate() -> None:
 
 def test_the_dynamics_setting_is_checked() -> None:
     from mirl_learn.errors import UsageError
-    from mirl_learn.subject import SubjectSettings
+    from mirl_learn.subject.policy import SubjectSettings
 
     assert SubjectSettings().dynamics == "given"
     with pytest.raises(UsageError, match="dynamics must be one of"):
@@ -86,8 +86,8 @@ def test_a_trial_with_mirl_em_re_estimating_the_noise_projects_with_its_estimate
     """``mirl-em`` with ``noise: em`` on the misspecified hallway, the dynamics given: the
     planner's model of the patrollers becomes the stalling one EM found."""
     from mirl_env.world import PatrolWorld, resolve_config, world_model
-    from mirl_learn.methods import get_method
-    from mirl_learn.subject import SubjectDriver, SubjectSettings
+    from mirl_learn.subject.methods import get_method
+    from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
 
     model = world_model(resolve_config(None, "hallway-v2-misspecified", observability=1.0))
     policy = get_method("mirl-em", noise="em")

@@ -1,4 +1,4 @@
-"""mirl-em (mirl_learn.em): the E-step against brute-force enumeration of the generative
+"""mirl-em (mirl_learn.learners.em): the E-step against brute-force enumeration of the generative
 story, EM's likelihood trace, its reduction to MaxEnt under full observation, the method."""
 
 from __future__ import annotations
@@ -9,13 +9,14 @@ import pytest
 from mirl_env.config import load_config
 from mirl_env.model import action_noise
 from mirl_env.world import world_model
-from mirl_learn.dynamics import em_with_noise, estimated_model, noise_step
-from mirl_learn.em import EM_L2, Block, Chains, _soft_policy, em_fit, screen_starts, smooth
 from mirl_learn.errors import UsageError
-from mirl_learn.maxent import maxent_irl
-from mirl_learn.mdp import patroller_mdp
-from mirl_learn.methods import get_method
-from mirl_learn.observations import watch_from_start
+from mirl_learn.learners.chains import Block, Chains, smooth
+from mirl_learn.learners.dynamics import em_with_noise, estimated_model, noise_step
+from mirl_learn.learners.em import EM_L2, _soft_policy, em_fit, screen_starts
+from mirl_learn.learners.maxent import maxent_irl
+from mirl_learn.learners.mdp import patroller_mdp
+from mirl_learn.learners.observations import watch_from_start
+from mirl_learn.subject.methods import get_method
 
 # A ring of 4 poses and 3 actions: 0 steps forward, 1 stays, 2 steps back.
 RING = np.array([[(p + 1) % 4, p, (p - 1) % 4] for p in range(4)])
@@ -30,7 +31,7 @@ def _brute_force(
     cooldown: int,
     jump: float,
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """The generative story of mirl_learn.em, path by path: (likelihood, counts (P, A) of
+    """The generative story of mirl_learn.learners.em, path by path: (likelihood, counts (P, A) of
     intended actions where the policy acted, pose posterior (T+1, P), free posterior)."""
     P, A = next_pose.shape
     y = block.sightings

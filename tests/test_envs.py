@@ -111,7 +111,7 @@ def gym_trajectory(env_id: str, seed: int, action_seed: int, n_steps: int = 500)
 
 def shortest_actions(env: PatrolParallelEnv) -> dict[str, int]:
     """STOP for the patrollers, the subject's noiseless shortest-path action to a goal."""
-    from mirl_learn.paths import shortest_path_policy
+    from mirl_learn.subject.paths import shortest_path_policy
 
     policy = shortest_path_policy(env.model)
     actions = dict.fromkeys(env.patroller_names, int(Action.STOP))
@@ -406,7 +406,7 @@ def test_parallel_env_step_after_end_raises() -> None:
 def test_gym_env_step_after_end_raises_until_reset(start: list[tuple[int, int, int]] | None, outcome: str) -> None:
     """The raw env (no OrderEnforcing wrapper) refuses to step a finished episode: before, it
     stepped on, and paid +1 for every step taken on the goal."""
-    from mirl_learn.paths import shortest_path_policy
+    from mirl_learn.subject.paths import shortest_path_policy
 
     env = PenetrateEnv(map="hallway", subject__success=1.0, max_steps=40 if start else 3)
     policy = shortest_path_policy(env.model)
@@ -623,7 +623,7 @@ def test_subject_detected_reward(seed: int) -> None:
 
 @pytest.mark.parametrize("map_name", MAPS)
 def test_gym_env_rewards_match_outcome(map_name: str) -> None:
-    from mirl_learn.paths import shortest_path_policy
+    from mirl_learn.subject.paths import shortest_path_policy
 
     env = gymnasium.make(GYM_IDS[map_name], subject__success=1.0)
     policy = shortest_path_policy(env.unwrapped.model)

@@ -8,9 +8,9 @@ import pytest
 from test_search import _watch
 
 from mirl_learn.errors import UsageError
-from mirl_learn.evidence import equilibrium_evidence, evidence_weights
-from mirl_learn.methods import get_method
-from mirl_learn.mirl import candidate_equilibria, mirl_interaction
+from mirl_learn.learners.evidence import equilibrium_evidence, evidence_weights
+from mirl_learn.learners.mirl import candidate_equilibria, mirl_interaction
+from mirl_learn.subject.methods import get_method
 
 
 @pytest.mark.parametrize("seed", [1, 5])

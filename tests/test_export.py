@@ -1,4 +1,4 @@
-"""Bridges to imitation and Minari (mirl_learn.export, ``mirl export imitation | minari``).
+"""Bridges to imitation and Minari (mirl_learn.bridges.export, ``mirl export imitation | minari``).
 
 The imitation library pins gymnasium 0.29, so ``scripts/imitation_load.py`` runs under the python of its
 own environment (``scripts/imitation_venv.py`` builds ``.venv-imitation/`` on first use: that test runs
@@ -21,9 +21,9 @@ from mirl_env.constants import Action
 from mirl_env.logs import read_episode_log
 from mirl_env.rollout import run_episode
 from mirl_env.world import WorldModel, resolve_config, world_model
+from mirl_learn.bridges.export import EXPORT_FORMAT, export_imitation
 from mirl_learn.cli import main
-from mirl_learn.export import EXPORT_FORMAT, export_imitation
-from mirl_learn.mdp import patroller_mdp
+from mirl_learn.learners.mdp import patroller_mdp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"

@@ -8,9 +8,9 @@ import scipy.sparse as sp
 
 import mirl_env
 from mirl_env.constants import N_HEADINGS
-from mirl_learn.features import as_pairs, observed_mask, policy_feature_expectations, trajectory_feature_counts
-from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.solvers import soft_value_iteration, state_action_visitation
+from mirl_learn.learners.features import as_pairs, observed_mask, policy_feature_expectations, trajectory_feature_counts
+from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
+from mirl_learn.learners.solvers import soft_value_iteration, state_action_visitation
 
 RIGHT, STAY = 0, 1
 GAMMA = 0.9

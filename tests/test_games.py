@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mirl_env.interaction import STRATEGIES, TABLE1_PAYOFFS
-from mirl_learn.games import (
+from mirl_learn.learners.games import (
     NormalFormGame,
     best_response_mask,
     corridor_game,

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 from golden import TABLES, compare_row, golden_rows, golden_trials
 
-from mirl_learn.sweep import Trial, run_one
+from mirl_learn.experiments.sweep import Trial, run_one
 
 
 def _subset() -> list[tuple[str, Trial]]:

@@ -1,7 +1,10 @@
-"""The packages' layout: no import cycles, and mirl_learn uses only mirl_env's public names.
+"""The packages' layout: no import cycles, layers that import only downwards, modules of one
+job, and mirl_learn uses only mirl_env's public names.
 
 Every import statement counts, wherever it stands (module top, inside a function, under
-``TYPE_CHECKING``): a cycle through a lazy import is still a cycle of the design.
+``TYPE_CHECKING``): a cycle through a lazy import is still a cycle of the design. Importing
+``a.b.c`` runs ``a.b``'s ``__init__`` too, so a subpackage's ``__init__`` is an edge of every
+import of its modules (the top packages' own ``__init__`` files import nothing eagerly).
 """
 
 from __future__ import annotations
@@ -55,14 +58,35 @@ def _targets(base: str, names: list[str]) -> set[str]:
     return found
 
 
+def _with_packages(module: str, package: str, importer: str = "") -> set[str]:
+    """``module`` and the subpackages (below ``package`` itself) whose ``__init__`` importing it
+    from ``importer`` runs: those that do not hold ``importer`` (its own are already running)."""
+    parts = module.split(".")
+    outer = {".".join(parts[:i]) for i in range(len(package.split(".")) + 1, len(parts))}
+    mine = {p for p in outer if importer == p or importer.startswith(p + ".")}
+    return ({module} | (outer - mine)) & set(MODULES)
+
+
 def import_graph(package: str) -> dict[str, set[str]]:
-    """``graph[m]``: the modules of ``package`` that module ``m`` of it imports."""
+    """``graph[m]``: the modules of ``package`` that module ``m`` of it imports (the
+    subpackages whose ``__init__`` runs on the way included)."""
     graph = {}
     for m in MODULES:
         if m == package or m.startswith(package + "."):
-            deps = {d for base, names, _ in _imports(m) for d in _targets(base, names)}
+            deps = {
+                p
+                for base, names, _ in _imports(m)
+                for d in _targets(base, names)
+                for p in _with_packages(d, package, m)
+            }
             graph[m] = {d for d in deps if d != m and (d == package or d.startswith(package + "."))}
     return graph
+
+
+#: mirl_learn's layers, lowest first: a module may import its own layer and those below.
+LAYERS = ("learners", "subject", "experiments", "bridges", "cli")
+#: At about 400 lines a module is doing two jobs; none may pass this.
+MAX_LINES = 450
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -106,15 +130,67 @@ def test_the_cycle_finder_finds_cycles() -> None:
 
 
 def test_every_module_is_seen() -> None:
-    assert {"mirl_learn.trial", "mirl_learn.rl.policy", "mirl_learn.cli.parser", "mirl_env.world"} <= set(MODULES)
+    assert {
+        "mirl_learn.subject.trial",
+        "mirl_learn.bridges.rl.policy",
+        "mirl_learn.cli.parser",
+        "mirl_env.world",
+    } <= set(MODULES)
     graph = import_graph("mirl_learn")
-    assert "mirl_learn.methods" in graph["mirl_learn.trial"]
-    assert "mirl_learn.rl.artifacts" in graph["mirl_learn.rl.policy"]
+    assert "mirl_learn.subject.methods" in graph["mirl_learn.subject.trial"]
+    assert "mirl_learn.bridges.rl.artifacts" in graph["mirl_learn.bridges.rl.policy"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_no_import_cycles(package: str) -> None:
     assert cycles(import_graph(package)) == []
+
+
+def test_the_cycle_finder_sees_a_cycle_through_a_package_init() -> None:
+    """cli.parser importing a module of another package whose module imports cli.reports is a
+    cycle through cli's ``__init__`` (which imports cli.parser): the graph counts that edge."""
+    assert _with_packages("mirl_learn.cli.reports", "mirl_learn", "mirl_learn.bridges.rl.cli") == {
+        "mirl_learn.cli",
+        "mirl_learn.cli.reports",
+    }
+    assert _with_packages("mirl_learn.cli.reports", "mirl_learn", "mirl_learn.cli.parser") == {"mirl_learn.cli.reports"}
+    assert _with_packages("mirl_learn.errors", "mirl_learn", "mirl_learn.cli.parser") == {"mirl_learn.errors"}
+    graph = {"mirl_learn.cli": {"mirl_learn.cli.parser"}, "mirl_learn.cli.parser": {"mirl_learn.x"}}
+    graph["mirl_learn.x"] = {"mirl_learn.cli"}
+    assert cycles(graph) == [["mirl_learn.cli", "mirl_learn.cli.parser", "mirl_learn.x"]]
+
+
+def test_layers_import_only_downwards() -> None:
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    upward = []
+    for m, deps in import_graph("mirl_learn").items():
+        own = m.split(".")[1] if m.count(".") else None
+        for d in sorted(deps):
+            theirs = d.split(".")[1] if d.count(".") else None
+            if own in rank and theirs in rank and rank[theirs] > rank[own]:
+                upward.append(f"{m} -> {d}")
+    assert upward == []
+
+
+def test_no_module_is_longer_than_its_job() -> None:
+    lengths = {str(p.relative_to(ROOT)): len(p.read_text(encoding="utf-8").splitlines()) for p in MODULES.values()}
+    assert len(lengths) > 60
+    too_long = {f: n for f, n in lengths.items() if n > MAX_LINES}
+    assert too_long == {}, f"split these (at most {MAX_LINES} lines a module): {too_long}"
+
+
+def test_no_module_reads_another_modules_private_names() -> None:
+    """``from a.b import _x`` reaches into ``a.b``; a package's own private modules
+    (``mirl_env.envs._common`` for ``mirl_env.envs``) are its business."""
+    reach = []
+    for m in MODULES:
+        for base, names, line in _imports(m):
+            if not base.startswith(PACKAGES) or base == m:
+                continue
+            private = [n for n in names if n.startswith("_") and f"{base}.{n}" not in MODULES]
+            if private:
+                reach.append(f"{MODULES[m].relative_to(ROOT)}:{line}: {base} {private}")
+    assert reach == []
 
 
 def test_mirl_learn_uses_only_public_names_of_mirl_env() -> None:
@@ -133,15 +209,15 @@ def test_mirl_learn_uses_only_public_names_of_mirl_env() -> None:
 
 
 def test_the_registry_does_not_import_the_rl_package() -> None:
-    """torch and stable-baselines3 are optional: asking for another method never loads mirl_learn.rl."""
+    """torch and stable-baselines3 are optional: asking for another method never loads mirl_learn.bridges.rl."""
     code = (
         "import sys\n"
         "from mirl_learn import run_trial\n"
-        "from mirl_learn.methods import available_methods, get_method\n"
+        "from mirl_learn.subject.methods import available_methods, get_method\n"
         "get_method('mirl'); assert 'rl' in available_methods()\n"
-        "assert 'mirl_learn.rl' not in sys.modules, 'mirl_learn.rl was imported'\n"
+        "assert 'mirl_learn.bridges.rl' not in sys.modules, 'mirl_learn.bridges.rl was imported'\n"
         "get_method('rl', model='nowhere')\n"
-        "assert 'mirl_learn.rl.policy' in sys.modules\n"
+        "assert 'mirl_learn.bridges.rl.policy' in sys.modules\n"
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=False)

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mirl_learn.methods import available_methods
-from mirl_learn.observations import watch_from_start
+from mirl_learn.learners.observations import watch_from_start
+from mirl_learn.subject.methods import available_methods
 
 _PATH = Path(__file__).resolve().parents[1] / "scripts" / "learner_grid.py"
 _spec = importlib.util.spec_from_file_location("learner_grid", _PATH)

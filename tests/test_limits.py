@@ -18,9 +18,9 @@ from mirl_env.logs import IncompleteLogWarning, LogError, read_episode_log
 from mirl_env.maps import MapError, load_map
 from mirl_learn.cli import main
 from mirl_learn.errors import SpecError, UsageError
-from mirl_learn.results import parse_results_csv, result_columns
-from mirl_learn.store import create_store, open_store, store_path
-from mirl_learn.sweep import load_spec
+from mirl_learn.experiments.results import parse_results_csv, result_columns
+from mirl_learn.experiments.store import create_store, open_store, store_path
+from mirl_learn.experiments.sweep import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = (

@@ -7,9 +7,9 @@ import pytest
 
 import mirl_env
 from mirl_env.rollout import demonstrations
-from mirl_learn.maxent import maxent_irl, soft_policy_gradient
-from mirl_learn.mdp import patroller_mdp
-from mirl_learn.metrics import near_optimal_agreement, policy_agreement
+from mirl_learn.learners.maxent import maxent_irl, soft_policy_gradient
+from mirl_learn.learners.mdp import patroller_mdp
+from mirl_learn.learners.metrics import near_optimal_agreement, policy_agreement
 
 
 @pytest.fixture(scope="module")

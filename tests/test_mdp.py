@@ -10,8 +10,8 @@ import pytest
 import scipy.sparse as sp
 
 import mirl_env
-from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.solvers import greedy_policy, value_iteration
+from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
+from mirl_learn.learners.solvers import greedy_policy, value_iteration
 
 DATA = Path(__file__).resolve().parent / "data"
 NPZ_KEYS = {"T_data", "T_indices", "T_indptr", "n_states", "n_actions", "reward", "p0", "horizon", "gamma"}

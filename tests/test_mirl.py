@@ -1,4 +1,4 @@
-"""mIRL* and mIRL*+Interaction (mirl_learn.mirl) on watching windows of the real world."""
+"""mIRL* and mIRL*+Interaction (mirl_learn.learners.mirl) on watching windows of the real world."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ from scipy.stats import ttest_rel
 
 import mirl_env
 from mirl_env.world import PatrolWorld, WorldModel
-from mirl_learn.learned import Learned
-from mirl_learn.methods import get_method
-from mirl_learn.metrics import behaviour_accuracy, policy_agreement
-from mirl_learn.mirl import candidate_equilibria, mirl_interaction, mirl_star
-from mirl_learn.observations import Observations, from_sightings
+from mirl_learn.learners.learned import Learned
+from mirl_learn.learners.metrics import behaviour_accuracy, policy_agreement
+from mirl_learn.learners.mirl import candidate_equilibria, mirl_interaction, mirl_star
+from mirl_learn.learners.observations import Observations, from_sightings
+from mirl_learn.subject.methods import get_method
 
 TABLE1_EQUILIBRIA = {
     ("sidestep", "sidestep"),
@@ -148,11 +148,11 @@ def test_one_patroller_never_seen() -> None:
 
 
 def test_noise_corrected_eq5_is_centred_at_the_truth_and_negative_elsewhere() -> None:
-    """z_5 (mirl_learn.mirl): with executed actions, the printed Eq. 5 is far below zero even
+    """z_5 (mirl_learn.learners.mirl): with executed actions, the printed Eq. 5 is far below zero even
     for the true weights; the corrected term is about a standard normal there, and clearly
     negative for weights whose policy disagrees with what L saw."""
-    from mirl_learn.mirl import _Patroller
-    from mirl_learn.solvers import policy_iteration
+    from mirl_learn.learners.objective import PatrollerTerms
+    from mirl_learn.learners.solvers import policy_iteration
 
     names = None
     at_truth, printed, wrong = [], [], []
@@ -162,7 +162,7 @@ def test_noise_corrected_eq5_is_centred_at_the_truth_and_negative_elsewhere() ->
         truth = np.array([model.config.patrollers.agents["patroller_0"].weights[k] for k in names])
         truth /= np.linalg.norm(truth)
         spin = np.array([0.0, 0.0, 1.0])  # rewards turning around anywhere outside the ends
-        p = _Patroller(model, obs, 0, without_interactions=True)
+        p = PatrollerTerms(model, obs, 0, without_interactions=True)
         at_truth.append(p.solve(truth)[1][0])
         V, Q, _ = policy_iteration(p.mdp.with_reward(model.phi @ truth))
         printed.append(float((Q[p.pairs[:, 0], p.pairs[:, 1]] - V[p.pairs[:, 0]]).sum()))

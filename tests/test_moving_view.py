@@ -25,7 +25,7 @@ from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.sensing import line_of_sight, sight_table
 from mirl_env.world import WorldModel, resolve_config
-from mirl_learn.paths import shortest_path_policy
+from mirl_learn.subject.paths import shortest_path_policy
 
 # configs/maps/hallway.txt: L starts at S = (8, 7) in the side room, facing west; row 8 runs
 # west through the room to the corridor, column 1, which runs from (0, 1) to (16, 1)

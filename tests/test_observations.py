@@ -1,4 +1,4 @@
-"""What L observed turned into learning data (mirl_learn.observations), checked against the world's truth."""
+"""What L observed turned into learning data (mirl_learn.learners.observations), checked against the world's truth."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from mirl_env.interaction import macro_length
 from mirl_env.logs import LogError, read_episode_log
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel
-from mirl_learn.observations import Observations, concatenate, from_log, from_sightings
+from mirl_learn.learners.observations import Observations, concatenate, from_log, from_sightings
 
 FORWARD, STOP = int(Action.FORWARD), int(Action.STOP)
 

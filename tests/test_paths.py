@@ -1,4 +1,4 @@
-"""The one noiseless walk (mirl_learn.paths.walk) and the pose-to-cell sum of the planners."""
+"""The one noiseless walk (mirl_learn.subject.paths.walk) and the pose-to-cell sum of the planners."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import mirl_env
 from mirl_env.constants import SUBJECT_CELLS, Action, Heading
 from mirl_env.maps import map_from_text
 from mirl_env.model import compile_motion
-from mirl_learn.paths import path_poses, shortest_path_policy, walk
-from mirl_learn.planning import cell_occupancy
+from mirl_learn.subject.paths import path_poses, shortest_path_policy, walk
+from mirl_learn.subject.planning import cell_occupancy
 
 FORWARD, STOP, LEFT = int(Action.FORWARD), int(Action.STOP), int(Action.TURN_LEFT)
 

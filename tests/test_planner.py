@@ -16,7 +16,7 @@ import mirl_env
 from mirl_env.constants import SUBJECT_CELLS, WALL, Action, Heading
 from mirl_env.maps import map_from_text
 from mirl_env.model import action_noise, compile_motion
-from mirl_learn.planner import Plan, plan, watch_from_poses
+from mirl_learn.subject.planner import Plan, plan, watch_from_poses
 
 STOP = int(Action.STOP)
 
@@ -405,7 +405,7 @@ def test_routes_keep_the_correlation_of_a_watching_patroller():
     """A patroller that, in 30% of rollouts, stands facing L's whole way out for the entire
     window catches L in exactly those rollouts: success 0.7, where independent per-step
     risks would multiply to far less."""
-    from mirl_learn.planner import plan_routes
+    from mirl_learn.subject.planner import plan_routes
 
     model = _hallway_model()
     pat = model.patroller
@@ -420,7 +420,7 @@ def test_routes_keep_the_correlation_of_a_watching_patroller():
 
 
 def test_routes_pick_the_unwatched_goal_and_wait_for_a_clear_window():
-    from mirl_learn.planner import plan_routes
+    from mirl_learn.subject.planner import plan_routes
 
     model = _hallway_model()
     pat = model.patroller
@@ -442,7 +442,7 @@ def test_routes_pick_the_unwatched_goal_and_wait_for_a_clear_window():
 
 
 def test_routes_never_go_when_every_route_is_watched():
-    from mirl_learn.planner import plan_routes
+    from mirl_learn.subject.planner import plan_routes
 
     model = _hallway_model()
     pat = model.patroller

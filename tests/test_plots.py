@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mirl_learn.plots import draw_figures, paired_accuracy_test, wilson
-from mirl_learn.sweep import result_columns
+from mirl_learn.experiments.plots import draw_figures, paired_accuracy_test, wilson
+from mirl_learn.experiments.sweep import result_columns
 
 COLUMNS = result_columns(["patroller_0", "patroller_1"])
 

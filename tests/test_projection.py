@@ -1,4 +1,4 @@
-"""The batch projection simulator (mirl_learn.projection) against the real world it mirrors."""
+"""The batch projection simulator (mirl_learn.learners.projection) against the real world it mirrors."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from scipy.stats import chi2_contingency
 
 import mirl_env
 from mirl_env.world import PatrolWorld, WorldModel
-from mirl_learn.projection import occupancy, simulate, visit_counts
+from mirl_learn.learners.projection import occupancy, simulate, visit_counts
 
 MODEL = mirl_env.world_model(mirl_env.load_config("hallway"))
 PAT = MODEL.patroller

@@ -12,12 +12,12 @@ import pytest
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.errors import UsageError
-from mirl_learn.paths import goal_distance
-from mirl_learn.planner import caught_on, dense_detects
-from mirl_learn.projection import Tracker
-from mirl_learn.react import RouteBook, decide, go_threshold
-from mirl_learn.subject import SubjectDriver, SubjectSettings
-from mirl_learn.trial import run_trial
+from mirl_learn.learners.projection import Tracker
+from mirl_learn.subject.paths import goal_distance
+from mirl_learn.subject.planner import caught_on, dense_detects
+from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
+from mirl_learn.subject.react import RouteBook, decide, go_threshold
+from mirl_learn.subject.trial import run_trial
 
 # A corridor of six cells with G at its east end; S two cells below its fourth cell, behind
 # a room cell: from S, L goes north twice, turns east and walks three cells to G.
@@ -253,7 +253,7 @@ def test_the_tracker_places_sightings_and_drops_what_l_would_have_seen(tiny: Wor
 
 
 def test_the_react_planner_must_act_at_every_step() -> None:
-    from mirl_learn.methods import get_method
+    from mirl_learn.subject.methods import get_method
 
     cfg = resolve_config(None, "hallway-v1", observability=1.0)
     model = world_model(cfg)
@@ -304,7 +304,7 @@ def test_a_reacting_trial_beats_the_committed_route_on_a_known_episode() -> None
 def test_the_reacting_subject_draws_its_forecast_and_route() -> None:
     """After its first decision the overlay holds the watch its forecast predicts for the
     frame's time (a probability per cell) and, once it goes, the route it chose."""
-    from mirl_learn.methods import get_method
+    from mirl_learn.subject.methods import get_method
 
     model = world_model(resolve_config(None, "hallway-v2", observability=1.0))
     policy = get_method("known-policy")

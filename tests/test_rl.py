@@ -1,4 +1,4 @@
-"""Tests of the RL baselines (mirl_learn.rl), the `rl` method in trials and `mirl train-rl`.
+"""Tests of the RL baselines (mirl_learn.bridges.rl), the `rl` method in trials and `mirl train-rl`.
 
 The tests that train agents (the ``trained`` fixture and a few more) are ``expensive``; those
 that need stable-baselines3 skip without it (the optional ``rl`` extra)."""
@@ -17,10 +17,7 @@ import pytest
 
 import mirl_env  # noqa: F401  (registers the ids)
 from mirl_env.maps import load_map
-from mirl_learn.cli import main
-from mirl_learn.errors import RLDependencyError, UsageError
-from mirl_learn.methods import get_method
-from mirl_learn.rl import (
+from mirl_learn.bridges.rl import (
     ALGOS,
     evaluate_rl,
     load_rl,
@@ -31,9 +28,12 @@ from mirl_learn.rl import (
     trial_outcomes,
     wilson,
 )
+from mirl_learn.cli import main
+from mirl_learn.errors import RLDependencyError, UsageError
 from mirl_learn.seeds import trial_seeds
-from mirl_learn.subject import SubjectView
-from mirl_learn.trial import run_trial
+from mirl_learn.subject.methods import get_method
+from mirl_learn.subject.policy import SubjectView
+from mirl_learn.subject.trial import run_trial
 
 HALLWAY = "mirl/Penetrate-Hallway-v0"
 OFFICE = "mirl/Penetrate-Office-v0"
@@ -153,7 +153,7 @@ def _crafted_model(tmp_path: Path, entry: str) -> tuple[Path, Path]:
 
     from stable_baselines3 import PPO
 
-    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, identity
+    from mirl_learn.bridges.rl.artifacts import ENV_JSON_FORMAT, identity
 
     env = gym.make(HALLWAY, observability=OBS)
     out = tmp_path / "model"
@@ -228,7 +228,7 @@ def test_cli_train_rl_bad_env_and_algo_kwargs_are_one_line(
 
 def test_goal_shaping_is_a_potential_difference() -> None:
     """With gamma = 1 the shaped return telescopes: raw return + Phi(last) - Phi(first)."""
-    from mirl_learn.rl import GoalShaping
+    from mirl_learn.bridges.rl import GoalShaping
 
     env = GoalShaping(gym.make(HALLWAY, observability=OBS), scale=2.0, gamma=1.0)
     env.reset(seed=4)
@@ -541,7 +541,7 @@ V2 = "mirl/Penetrate-Hallway-v2"
 
 def _shortest_path_episode(env: gym.Env, seed: int) -> tuple[list[float], dict]:
     """Rewards of an episode in which L follows the shortest path from t = 0, and the last info."""
-    from mirl_learn.paths import shortest_path_policy
+    from mirl_learn.subject.paths import shortest_path_policy
 
     pi = shortest_path_policy(env.unwrapped.model)
     env.reset(seed=seed)
@@ -555,7 +555,7 @@ def _shortest_path_episode(env: gym.Env, seed: int) -> tuple[list[float], dict]:
 
 def test_benchmark_reward_is_what_a_trial_scores() -> None:
     """Goal 1, detected 0, timeout 0 (the env's own reward beside it in info), step cost taken off."""
-    from mirl_learn.rl import BenchmarkReward
+    from mirl_learn.bridges.rl import BenchmarkReward
 
     env = BenchmarkReward(gym.make(V2, observability=1.0))
     outcomes: dict[str, list[float]] = {}
@@ -604,7 +604,7 @@ def test_benchmark_reward_is_what_a_trial_scores() -> None:
 
 def test_goal_shaping_can_zero_the_end_as_the_first_release_did() -> None:
     """zero_at_end=True: every detection's shaped return is the same (-Phi(s0)), wherever it happens."""
-    from mirl_learn.rl import BenchmarkReward, GoalShaping
+    from mirl_learn.bridges.rl import BenchmarkReward, GoalShaping
 
     returns = {}
     for zero in (True, False):
@@ -620,7 +620,7 @@ def test_goal_shaping_can_zero_the_end_as_the_first_release_did() -> None:
 
 
 def test_history_buffer_and_stack_hold_the_last_observations() -> None:
-    from mirl_learn.rl import HistoryBuffer, HistoryStack
+    from mirl_learn.bridges.rl import HistoryBuffer, HistoryStack
 
     buf = HistoryBuffer(3, 2, 2)
     v = buf.reset([1.0, -1.0])
@@ -657,8 +657,8 @@ def test_history_buffer_and_stack_hold_the_last_observations() -> None:
 
 
 def test_curriculum_starts_near_the_goal_first_then_at_s() -> None:
-    from mirl_learn.paths import goal_distance
-    from mirl_learn.rl import StartCurriculum
+    from mirl_learn.bridges.rl import StartCurriculum
+    from mirl_learn.subject.paths import goal_distance
 
     env = StartCurriculum(gym.make(V2, observability=1.0), from_s=0.2, ramp=0.5, near=3, max_wait=30)
     base = env.unwrapped
@@ -706,7 +706,7 @@ def test_curriculum_starts_near_the_goal_first_then_at_s() -> None:
 
 
 def test_wrapper_options_are_checked() -> None:
-    from mirl_learn.rl.wrappers import check_wrapper_options
+    from mirl_learn.bridges.rl.wrappers import check_wrapper_options
 
     ok = ("benchmark", 0.0, 1, 1, "none", None)
     check_wrapper_options(*ok)
@@ -806,7 +806,7 @@ def test_curriculum_options_need_a_curriculum(tmp_path: Path, capsys: pytest.Cap
 
 
 def test_baselines_on_paired_seeds() -> None:
-    from mirl_learn.rl import evaluate_baseline, mcnemar
+    from mirl_learn.bridges.rl import evaluate_baseline, mcnemar
 
     seeds = list(range(20))
     sp = evaluate_baseline("shortest-path", V2, seeds, observability=1.0)
@@ -838,7 +838,12 @@ def test_demonstrations_round_trip_and_clone(sb3: None, tmp_path: Path) -> None:
     behaviour cloning fits a PPO policy to them; train_rl records the warm start."""
     from stable_baselines3 import PPO
 
-    from mirl_learn.rl.demos import behaviour_clone, collect_demonstrations, load_demonstrations, save_demonstrations
+    from mirl_learn.bridges.rl.demos import (
+        behaviour_clone,
+        collect_demonstrations,
+        load_demonstrations,
+        save_demonstrations,
+    )
 
     d = collect_demonstrations("hallway-v2", "clairvoyant", [0, 1, 2], observability=1.0, frames=2, stride=3)
     assert d["successes"] == 3  # the bound: every episode
@@ -857,7 +862,7 @@ def test_demonstrations_round_trip_and_clone(sb3: None, tmp_path: Path) -> None:
     assert np.array_equal(back["actions"], d["actions"])
     assert back["meta"]["frames"] == 2
     assert back["meta"]["method"] == "clairvoyant"
-    from mirl_learn.rl import HistoryStack
+    from mirl_learn.bridges.rl import HistoryStack
 
     model = PPO("MlpPolicy", HistoryStack(env, frames=2, stride=3), n_steps=64, seed=0, device="cpu")
     before = behaviour_clone(model, back, epochs=1, seed=0)
@@ -949,7 +954,7 @@ def test_the_paired_script_tests_models_against_each_other(trained: dict[str, Pa
     the flag, against every other model, McNemar on the same seeds; the JSON is the printout's."""
     import subprocess
 
-    from mirl_learn.rl import mcnemar
+    from mirl_learn.bridges.rl import mcnemar
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
     out = tmp_path / "deep" / "paired.json"

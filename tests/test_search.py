@@ -9,11 +9,10 @@ import pytest
 
 import mirl_env
 from mirl_env.world import WorldModel
-from mirl_learn.em import SightingCheck
 from mirl_learn.errors import UsageError
-from mirl_learn.methods import get_method
-from mirl_learn.metrics import policy_agreement
-from mirl_learn.mirl import (
+from mirl_learn.learners.chains import SightingCheck
+from mirl_learn.learners.metrics import policy_agreement
+from mirl_learn.learners.mirl import (
     StarObjective,
     maxent_fit,
     mirl_interaction,
@@ -22,7 +21,8 @@ from mirl_learn.mirl import (
     search_weights,
     sphere_points,
 )
-from mirl_learn.observations import Observations, watch_from_start
+from mirl_learn.learners.observations import Observations, watch_from_start
+from mirl_learn.subject.methods import get_method
 
 
 def _watch(config: str, f: float, steps: int, seed: int) -> tuple[WorldModel, Observations]:
@@ -112,7 +112,7 @@ def test_kept_best_does_not_lose_to_its_start_as_the_paper_search_does() -> None
 
 
 def test_the_maxent_method_runs_a_trial() -> None:
-    from mirl_learn.trial import run_trial
+    from mirl_learn.subject.trial import run_trial
 
     r = run_trial("hallway-v2", "maxent", observability=1.0, observe_steps=60, seed=1)
     assert r.method == "maxent"
@@ -124,11 +124,11 @@ def test_the_maxent_method_runs_a_trial() -> None:
 def test_expected_features_count_only_the_moves_l_tells_apart() -> None:
     """Issue 12, item 3: the expected seen features leave out what the observed ones drop
     (moves out of L's view, and an executed action another action would explain)."""
-    from mirl_learn.mirl import _Patroller
-    from mirl_learn.observations import identifiable_actions
+    from mirl_learn.learners.objective import PatrollerTerms
+    from mirl_learn.learners.observations import identifiable_actions
 
     model, obs = _watch("office", 0.43, 200, seed=0)
-    p = _Patroller(model, obs, 0, without_interactions=False)
+    p = PatrollerTerms(model, obs, 0, without_interactions=False)
     told = identifiable_actions(model.patroller.next_pose)
     assert (~told).any()
     assert not p.phi_seen[~told].any()
@@ -140,11 +140,11 @@ def test_observed_and_expected_features_agree_under_the_true_policy(config: str)
     """With everything visible for 1,500 steps, the features L counts in what it saw match
     the exact expectation of the same count under the true policy, feature by feature,
     within a Poisson band (the two sides count the same moves)."""
-    from mirl_learn.mirl import _Patroller
+    from mirl_learn.learners.objective import PatrollerTerms
 
     model, obs = _watch(config, 1.0, 1500, seed=1)
     for n in range(len(model.agents)):
-        p = _Patroller(model, obs, n, without_interactions=False)
+        p = PatrollerTerms(model, obs, n, without_interactions=False)
         expected = p.exact_expected(model.true_policy[n])
         band = 4.0 * np.sqrt(expected + 1.0) + 2.0
         assert (np.abs(p.phi_hat - expected) <= band).all(), (model.feature_names, p.phi_hat, expected)

@@ -15,8 +15,8 @@ from scipy.special import logsumexp
 import mirl_env
 from mirl_env.world import resolve_config, world_model
 from mirl_learn import solvers
-from mirl_learn.mdp import TabularMDP, patroller_mdp
-from mirl_learn.solvers import (
+from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
+from mirl_learn.learners.solvers import (
     greedy_policy,
     policy_evaluation,
     soft_value_iteration,
@@ -652,7 +652,7 @@ def test_kernel_paths_agree_on_a_patroller_mdp(hallway, monkeypatch):
 
 @pytest.mark.parametrize("index_dtype", [np.int32, np.int64])
 def test_csr_matvec_is_the_operator(kernel_path, index_dtype):
-    """``_csr_matvec(M)(x, y)`` overwrites ``y`` with ``M @ x``, bit for bit, whatever ``y`` held;
+    """``csr_matvec(M)(x, y)`` overwrites ``y`` with ``M @ x``, bit for bit, whatever ``y`` held;
     also for unsorted indices, duplicate entries and empty rows, and into a row of a larger array."""
     rng = np.random.default_rng(11)
     n_row, n_col, nnz = 37, 23, 150
@@ -666,7 +666,7 @@ def test_csr_matvec_is_the_operator(kernel_path, index_dtype):
     assert M.indices.dtype == index_dtype
     x = rng.normal(size=n_col)
     out = np.full((3, n_row), np.nan)
-    solvers._csr_matvec(M)(x, out[1])
+    solvers.csr_matvec(M)(x, out[1])
     np.testing.assert_array_equal(out[1], M @ x)
     np.testing.assert_allclose(out[1], M.toarray() @ x, rtol=1e-12, atol=1e-12)
     assert np.isnan(out[[0, 2]]).all()

@@ -16,7 +16,7 @@ from mirl_env.constants import Action
 from mirl_env.interaction import compile_interaction
 from mirl_env.model import NoiseSampler, action_noise
 from mirl_env.world import WorldModel
-from mirl_learn.observations import from_sightings
+from mirl_learn.learners.observations import from_sightings
 
 #: Macros of three different lengths: stop 1 step, sidestep 2, turn_around 3.
 UNEVEN = {"stop": ["stop"], "sidestep": ["forward", "forward"], "turn_around": ["turn_around", "forward", "forward"]}

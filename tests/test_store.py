@@ -1,4 +1,4 @@
-"""The results store (mirl_learn.store) and the results table around it (mirl_learn.results):
+"""The results store (mirl_learn.experiments.store) and the results table around it (mirl_learn.experiments.results):
 one row a trial, claims, identity, CSV import and export, and malformed tables."""
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 
 from mirl_learn.errors import UsageError
-from mirl_learn.results import import_results, parse_results_csv, read_results, result_columns
-from mirl_learn.store import Owner, create_store, identity_differences, open_store, store_path
-from mirl_learn.sweep import export_results
+from mirl_learn.experiments.results import import_results, parse_results_csv, read_results, result_columns
+from mirl_learn.experiments.store import Owner, create_store, identity_differences, open_store, store_path
+from mirl_learn.experiments.sweep import export_results
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs" / "results"

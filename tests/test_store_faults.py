@@ -34,7 +34,7 @@ import pytest
 import mirl_env.files
 import mirl_learn
 from mirl_learn.cli import main
-from mirl_learn.sweep import load_spec, run_sweep, trials
+from mirl_learn.experiments.sweep import load_spec, run_sweep, trials
 
 #: The checkout whose mirl this test imported (the sweeps run in subprocesses use it too).
 ROOT = Path(mirl_learn.__file__).resolve().parents[1]

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from mirl_learn.errors import UsageError
-from mirl_learn.sweep import (
+from mirl_learn.experiments.sweep import (
     SpecError,
     load_spec,
     read_results,
@@ -253,7 +253,7 @@ def _rl_model(directory: Path, config: str, observability: float) -> None:
     check reads env.json; the model is loaded when a trial starts)."""
     from mirl_env.maps import load_map
     from mirl_env.world import resolve_config
-    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, world_identity
+    from mirl_learn.bridges.rl.artifacts import ENV_JSON_FORMAT, world_identity
 
     cfg = resolve_config(config=config, observability=observability)
     meta = {"format": ENV_JSON_FORMAT, "env_id": "mirl/Penetrate-Hallway-v0", "algo": "ppo"}
@@ -344,7 +344,7 @@ def test_the_spec_file_is_written_only_when_it_changes(tmp_path):
 
 
 def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import mirl_learn.sweep.runs as runs
+    import mirl_learn.experiments.sweep.runs as runs
 
     real = runs.run_trial
 
@@ -367,7 +367,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch
 
 
 def test_failed_trials_run_again_on_a_rerun_unless_no_retry(tmp_path, monkeypatch):
-    import mirl_learn.sweep.runs as runs
+    import mirl_learn.experiments.sweep.runs as runs
 
     spec = load_spec(_spec(tmp_path))
     out = tmp_path / "out"
@@ -538,7 +538,7 @@ def test_a_sweep_killed_in_the_middle_of_a_write_loses_nothing_and_repeats_nothi
     proc = subprocess.run([sys.executable, "-c", _DIES_IN_A_TRANSACTION, *args], capture_output=True, check=False)
     assert proc.returncode == -signal.SIGKILL
     assert _rows_in(out) == 2  # the third row's transaction never committed
-    from mirl_learn.store import open_store
+    from mirl_learn.experiments.store import open_store
 
     with open_store(out, readonly=True) as store:
         assert len(store.claims()) == 1  # the dead sweep's claim on the third trial, taken over below

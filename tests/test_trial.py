@@ -1,5 +1,5 @@
-"""The subject-policy protocol (mirl_learn.subject), the methods registry (mirl_learn.methods)
-and the penetration trial (mirl_learn.trial)."""
+"""The subject-policy protocol (mirl_learn.subject.policy), the methods registry (mirl_learn.subject.methods)
+and the penetration trial (mirl_learn.subject.trial)."""
 
 from __future__ import annotations
 
@@ -13,19 +13,19 @@ import pytest
 from PIL import Image
 
 import mirl_env
-import mirl_learn.methods as methods
+import mirl_learn.subject.methods as methods
 from mirl_env.constants import Action
 from mirl_env.logs import read_episode_log
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel
 from mirl_learn.errors import UsageError
-from mirl_learn.learned import Learned
-from mirl_learn.methods import available_methods, get_method, register_method
-from mirl_learn.observations import Observations
-from mirl_learn.paths import shortest_path_policy
-from mirl_learn.planning import PlanningPolicy
-from mirl_learn.subject import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
-from mirl_learn.trial import TrialResult, run_trial
+from mirl_learn.learners.learned import Learned
+from mirl_learn.learners.observations import Observations
+from mirl_learn.subject.methods import available_methods, get_method, register_method
+from mirl_learn.subject.paths import shortest_path_policy
+from mirl_learn.subject.planning import PlanningPolicy
+from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
+from mirl_learn.subject.trial import TrialResult, run_trial
 
 BUILTIN = ["known-policy", "mirl", "mirl-interaction", "random"]
 KEYS = {"method", "seed", "observability", "observe_steps", "success", "detected", "lba", "timings"}
@@ -113,7 +113,7 @@ def test_rl_is_found_on_lookup_and_needs_a_model() -> None:
     policy = get_method("rl", model="runs/none")
     assert isinstance(policy, SubjectPolicy)
     assert policy.name == "rl"
-    assert type(policy).__module__ == "mirl_learn.rl.policy"
+    assert type(policy).__module__ == "mirl_learn.bridges.rl.policy"
 
 
 def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
@@ -367,8 +367,8 @@ def test_the_view_holds_exactly_what_l_sees() -> None:
 
 def test_equilibrium_identification_measures_the_weights() -> None:
     from mirl_env import load_config, world_model
-    from mirl_learn.learned import Learned
-    from mirl_learn.metrics import equilibrium_identification
+    from mirl_learn.learners.learned import Learned
+    from mirl_learn.learners.metrics import equilibrium_identification
 
     model = world_model(load_config("hallway"))
     cands = [("stop", "sidestep"), ("sidestep", "stop"), ("sidestep", "sidestep")]

@@ -46,7 +46,7 @@ def clean_model(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, byt
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
 
-    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, identity
+    from mirl_learn.bridges.rl.artifacts import ENV_JSON_FORMAT, identity
 
     env = gym.make(HALLWAY, observability=OBS)
     path = tmp_path_factory.mktemp("clean") / "model.zip"
@@ -82,7 +82,7 @@ def _write(tmp_path: Path, meta: dict, archive: bytes) -> Path:
 
 
 def _load(out: Path) -> object:
-    from mirl_learn.rl import load_rl
+    from mirl_learn.bridges.rl import load_rl
 
     return load_rl(out, gym.make(HALLWAY, observability=OBS))
 
@@ -225,7 +225,7 @@ def test_a_clean_model_still_loads_and_acts(clean_model, tmp_path: Path) -> None
 def test_the_committed_models_load(tmp_path: Path) -> None:
     """Every model shipped under docs/results reads through the strict archive reader."""
     pytest.importorskip("stable_baselines3")
-    from mirl_learn.rl.artifacts import read_archive
+    from mirl_learn.bridges.rl.artifacts import read_archive
 
     root = Path(__file__).resolve().parents[1] / "docs" / "results"
     zips = sorted(root.rglob("model.zip"))
@@ -236,7 +236,7 @@ def test_the_committed_models_load(tmp_path: Path) -> None:
 
 
 def test_a_model_path_that_is_not_a_regular_file_is_refused(tmp_path: Path) -> None:
-    from mirl_learn.rl.artifacts import read_archive
+    from mirl_learn.bridges.rl.artifacts import read_archive
 
     (tmp_path / "model.zip").mkdir()
     with pytest.raises(UsageError, match="not a regular file"):
@@ -267,7 +267,7 @@ def test_a_tampered_env_json_is_one_clear_error(clean_model, tmp_path: Path, cha
 
 def test_an_env_id_that_names_another_world_than_env_json_is_refused(clean_model, tmp_path: Path) -> None:
     """env.json's identity says the hallway; an env id edited to the office must not be made silently."""
-    from mirl_learn.rl import make_eval_env
+    from mirl_learn.bridges.rl import make_eval_env
 
     members, meta = clean_model
     out = _write(tmp_path, {**meta, "env_id": "mirl/Penetrate-Office-v0"}, _zip(list(members.items())))

@@ -14,8 +14,8 @@ import mirl_env
 from mirl_env import PatrolWorld, load_config, world_model
 from mirl_env.constants import Action
 from mirl_env.model import action_noise
-from mirl_learn.mdp import patroller_mdp
-from mirl_learn.projection import simulate
+from mirl_learn.learners.mdp import patroller_mdp
+from mirl_learn.learners.projection import simulate
 
 V1 = ["hallway-v1", "office-v1"]
 

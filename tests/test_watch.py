@@ -1,4 +1,4 @@
-"""The hybrid baseline's projected watch (mirl_learn.rl.watch): features, wrappers, trials."""
+"""The hybrid baseline's projected watch (mirl_learn.bridges.rl.watch): features, wrappers, trials."""
 
 from __future__ import annotations
 
@@ -12,11 +12,7 @@ import pytest
 import mirl_env  # noqa: F401  (registers the envs)
 from mirl_env.constants import Action
 from mirl_env.world import resolve_config, world_model
-from mirl_learn.cli import main
-from mirl_learn.methods import get_method
-from mirl_learn.paths import shortest_path_policy, walk
-from mirl_learn.planning import PlanningPolicy
-from mirl_learn.rl.watch import (
+from mirl_learn.bridges.rl.watch import (
     WATCH_DEFAULTS,
     ModelPool,
     ProjectedWatch,
@@ -26,10 +22,14 @@ from mirl_learn.rl.watch import (
     watch_learner,
     watch_size,
 )
-from mirl_learn.rl.wrappers import input_size, wrap_env, wrapper_record
+from mirl_learn.bridges.rl.wrappers import input_size, wrap_env, wrapper_record
+from mirl_learn.cli import main
 from mirl_learn.seeds import trial_seeds
-from mirl_learn.subject import SubjectDriver, SubjectPolicy, SubjectSettings
-from mirl_learn.trial import run_trial
+from mirl_learn.subject.methods import get_method
+from mirl_learn.subject.paths import shortest_path_policy, walk
+from mirl_learn.subject.planning import PlanningPolicy
+from mirl_learn.subject.policy import SubjectDriver, SubjectPolicy, SubjectSettings
+from mirl_learn.subject.trial import run_trial
 
 V2 = "mirl/Penetrate-Hallway-v2"
 
@@ -66,7 +66,7 @@ def test_features_count_detections_over_the_forecast_along_the_shortest_path(
     forecasts: list[np.ndarray] = []
     original = type(watch.learner.tracker) if watch.learner.tracker is not None else None
     assert original is None
-    from mirl_learn.projection import Tracker
+    from mirl_learn.learners.projection import Tracker
 
     real = Tracker.forecast
 
@@ -183,8 +183,8 @@ def test_a_hybrid_agent_trains_and_acts_in_a_trial_as_in_the_gym_env(tmp_path: P
     the same watch; the rl method in a trial feeds the model the vector the gym env does
     (same episode, same outcome), and reports its learner's model."""
     pytest.importorskip("stable_baselines3")
-    from mirl_learn.rl import load_rl, make_eval_env, read_env_json, train_rl
-    from mirl_learn.rl.demos import collect_demonstrations, save_demonstrations
+    from mirl_learn.bridges.rl import load_rl, make_eval_env, read_env_json, train_rl
+    from mirl_learn.bridges.rl.demos import collect_demonstrations, save_demonstrations
 
     watch = {"learner": "maxent", "fit_at": 2, "horizon": 3, "depth": 8, "particles": 16}
     pool = fit_pool("hallway-v2", "maxent", [900, 901], observability=1.0, steps=2)
@@ -223,7 +223,7 @@ def test_a_hybrid_agent_trains_and_acts_in_a_trial_as_in_the_gym_env(tmp_path: P
     assert meta["wrappers"]["watch"] == watch | {"pool": {"size": 2, "first_seed": 900}}
     assert load_rl(out, gym.make(V2, observability=1.0)).observation_space.shape == (50 + watch_size(3, 8),)
     # a trial and the gym env: the same input at every step, so the same episode
-    from mirl_learn.rl.policy import RLPolicy
+    from mirl_learn.bridges.rl.policy import RLPolicy
 
     peak = 0.0
     for seed in (2, 3, 4, 5):
@@ -287,7 +287,7 @@ def test_a_curriculum_walk_follows_the_filter_but_forecasts_only_the_agent_s_fir
 ) -> None:
     """The walker's steps are the env's own (the filter follows each), but nobody reads their
     observations: one forecast per walked start, for the input the agent takes over with."""
-    from mirl_learn.projection import Tracker
+    from mirl_learn.learners.projection import Tracker
 
     calls: list[int] = []
     real = Tracker.forecast

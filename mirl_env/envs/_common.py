@@ -36,7 +36,7 @@ def patroller_space(n_patrollers: int) -> spaces.Box:
 
 
 @functools.lru_cache(maxsize=64)
-def _feature_rows(model: WorldModel, subject: bool) -> list[list[float]]:
+def feature_rows(model: WorldModel, subject: bool) -> list[list[float]]:
     """Per pose: row / (H-1), col / (W-1), heading one-hot; computed once per model."""
     motion = model.subject if subject else model.patroller
     h, w = model.grid_map.height, model.grid_map.width
@@ -47,7 +47,7 @@ def _feature_rows(model: WorldModel, subject: bool) -> list[list[float]]:
 
 
 def _pose_features(world: PatrolWorld, pose: int, *, subject: bool = False) -> list[float]:
-    return _feature_rows(world.model, subject)[pose][:]  # a copy: callers extend it
+    return feature_rows(world.model, subject)[pose][:]  # a copy: callers extend it
 
 
 def subject_observation(world: PatrolWorld) -> npt.NDArray[np.float32]:

@@ -15,7 +15,7 @@ from gymnasium.vector.utils import batch_space
 from mirl_env.batch import BatchPatrol
 from mirl_env.config import EnvConfig
 from mirl_env.constants import N_ACTIONS, Action
-from mirl_env.envs._common import RENDER_FPS, ResetNeeded, _feature_rows, reset_options, subject_space
+from mirl_env.envs._common import RENDER_FPS, ResetNeeded, feature_rows, reset_options, subject_space
 from mirl_env.model import PairLookup
 from mirl_env.render import render_ansi, render_rgb
 from mirl_env.world import resolve_config, world_model
@@ -202,12 +202,12 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
             ]
             self._seen_cell_pose = np.stack(views)[:, model.patroller.pose_cell].reshape(-1)
         # observation pieces, float32 casts of the single env's float64 values
-        self._own_rows = np.array(_feature_rows(model, True), dtype=np.float32)  # (Ps, 6)
+        self._own_rows = np.array(feature_rows(model, True), dtype=np.float32)  # (Ps, 6)
         # a patroller's first 8 values [seen now, ever seen, last row, col, heading one-hot] at row
         # 2 * last_seen + seen_now; last_seen = P (never seen) gives zeros
         pat = np.zeros((P + 1, 2, 8), dtype=np.float32)
         pat[:P, :, 1] = 1.0
-        pat[:P, :, 2:] = np.array(_feature_rows(model, False), dtype=np.float32)[:, None, :]
+        pat[:P, :, 2:] = np.array(feature_rows(model, False), dtype=np.float32)[:, None, :]
         pat[:P, 1, 0] = 1.0
         self._sighting_rows = pat.reshape(2 * (P + 1), 8)
         self._frac = (np.minimum(np.arange(T + 1), T) / T).astype(np.float32)  # min(x, T) / T

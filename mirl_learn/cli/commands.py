@@ -17,8 +17,8 @@ from mirl_env.rollout import log_differences, run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.cli import reports
 from mirl_learn.errors import UsageError
-from mirl_learn.paths import shortest_path_policy, walk
 from mirl_learn.seeds import record_seed
+from mirl_learn.subject.paths import shortest_path_policy, walk
 
 __all__ = [
     "cmd_demo",
@@ -127,7 +127,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_penetrate(args: argparse.Namespace) -> int:
-    from mirl_learn.trial import run_trial
+    from mirl_learn.subject.trial import run_trial
 
     out = Path(args.out)
     result = run_trial(
@@ -154,11 +154,11 @@ def cmd_penetrate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
-    from mirl_learn.export import check_truth
-    from mirl_learn.methods import get_method
-    from mirl_learn.metrics import behaviour_accuracy
-    from mirl_learn.observations import concatenate, from_log
-    from mirl_learn.planning import PlanningPolicy
+    from mirl_learn.bridges.export import check_truth
+    from mirl_learn.learners.metrics import behaviour_accuracy
+    from mirl_learn.learners.observations import concatenate, from_log
+    from mirl_learn.subject.methods import get_method
+    from mirl_learn.subject.planning import PlanningPolicy
 
     method = get_method(args.method)
     if not isinstance(method, PlanningPolicy):
@@ -201,7 +201,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from mirl_learn.sweep import load_spec, run_sweep, with_runs_per_point
+    from mirl_learn.experiments.sweep import load_spec, run_sweep, with_runs_per_point
 
     spec = load_spec(args.spec)
     if args.runs_per_point is not None:  # a prefix of the full sweep: the same trials, ids and seeds
@@ -221,7 +221,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_export(args: argparse.Namespace) -> int:
-    from mirl_learn.sweep import export_results
+    from mirl_learn.experiments.sweep import export_results
 
     out = export_results(args.dir, args.out, format=args.format)
     print(f"mirl sweep export: {out['rows']} row(s) of {args.dir} written to {out['path']}")
@@ -229,7 +229,7 @@ def cmd_sweep_export(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_import(args: argparse.Namespace) -> int:
-    from mirl_learn.results import import_results
+    from mirl_learn.experiments.results import import_results
 
     out = import_results(args.csv, args.out, skip_torn_last_line=args.skip_torn_last_line)
     torn = f" (line {out['torn']}, cut short without its newline, left out)" if out["torn"] else ""
@@ -238,7 +238,7 @@ def cmd_sweep_import(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from mirl_learn.plots import draw_figures
+    from mirl_learn.experiments.plots import draw_figures
 
     out = draw_figures(args.dir)
     print(reports.plot(out["summary"], len(out["files"]), args.dir))
@@ -251,7 +251,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_export_imitation(args: argparse.Namespace) -> int:
     import json
 
-    from mirl_learn.export import export_imitation
+    from mirl_learn.bridges.export import export_imitation
 
     manifest = export_imitation(
         args.logs, args.out, source=args.source, interactions=args.interactions, config=args.config, force=args.force
@@ -275,7 +275,7 @@ def cmd_export_imitation(args: argparse.Namespace) -> int:
 def cmd_export_minari(args: argparse.Namespace) -> int:
     import json
 
-    from mirl_learn.export import export_minari
+    from mirl_learn.bridges.minari_export import export_minari
 
     out = export_minari(
         env_id=args.env,

@@ -21,7 +21,7 @@ from mirl_learn.cli.commands import (
     cmd_sweep_export,
     cmd_sweep_import,
 )
-from mirl_learn.subject import DYNAMICS, PLANNERS, SubjectSettings
+from mirl_learn.subject.policy import DYNAMICS, PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
 
@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
 
-    from mirl_learn.methods import available_methods
+    from mirl_learn.subject.methods import available_methods
 
     p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
     world_args(p)
@@ -260,8 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="a sweep's results directory (its results.sqlite, or a results.csv); figures go there")
     p.set_defaults(func=cmd_plot)
 
-    from mirl_learn.rl.artifacts import ALGOS
-    from mirl_learn.rl.cli import add_training_options, train_rl_command
+    from mirl_learn.bridges.rl.artifacts import ALGOS
+    from mirl_learn.cli.rl import add_training_options, train_rl_command
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
     p.add_argument(
@@ -326,8 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _export_parsers(sub: Any) -> None:
     """``mirl export imitation LOG... --out DIR`` and ``mirl export minari``: bridges to imitation's
-    trajectories and Minari's datasets (mirl_learn.export)."""
-    from mirl_learn.export import INTERACTIONS, SOURCES, minari_policies
+    trajectories and Minari's datasets (mirl_learn.bridges.export)."""
+    from mirl_learn.bridges.export import INTERACTIONS, SOURCES, minari_policies
 
     export = sub.add_parser(
         "export",

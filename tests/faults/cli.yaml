@@ -67,7 +67,7 @@
   expect: ok
   failed_at_base: false
   check: |
-    from mirl_learn.results import read_results
+    from mirl_learn.experiments.results import read_results
     rows = read_results("store")
     if len(rows) != 2:
         raise AssertionError(f"lost: {len(rows)} of 2 rows imported")
@@ -87,7 +87,7 @@
   expect: ok
   failed_at_base: true
   check: |
-    from mirl_learn.results import read_results
+    from mirl_learn.experiments.results import read_results
     ids = [r["trial_id"] for r in read_results("store")]
     want = [line.split(",")[0] for line in open("base.csv", encoding="utf-8").read().splitlines()[1:6]]
     if ids != want:
@@ -134,7 +134,7 @@
   expect: ok
   failed_at_base: true
   check: |
-    from mirl_learn.results import read_results
+    from mirl_learn.experiments.results import read_results
     n = len(read_results("store"))
     if n != 5:
         raise AssertionError(f"lost: {n} of the 5 complete rows imported")
@@ -162,7 +162,7 @@
   expect: ok
   failed_at_base: false
   check: |
-    from mirl_learn.results import read_results
+    from mirl_learn.experiments.results import read_results
     n = len(read_results("store"))
     if n != 720:
         raise AssertionError(f"lost: {n} of 720 rows imported")
@@ -263,7 +263,7 @@
             "map_hash": m.hash, "observability": 0.3, "max_steps": cfg.max_steps}
     open("models/fits/env.json", "w").write(json.dumps(meta))
   python: |
-    from mirl_learn.sweep import load_spec
+    from mirl_learn.experiments.sweep import load_spec
     spec = load_spec("spec.yaml")
     assert spec.method_options["rl"] == {"model": "models/fits"}
   expect: ok
@@ -284,7 +284,7 @@
   expect: ok
   failed_at_base: false
   check: |
-    from mirl_learn.results import read_results
+    from mirl_learn.experiments.results import read_results
     rows = read_results("out")
     if sorted(r["config"] for r in rows) != ["cfgs/own.yaml", "hallway"]:
         raise AssertionError(f"lost: the rows are {[r['config'] for r in rows]}")
@@ -294,7 +294,7 @@
   area: spec
   note: run_sweep on a spec made in code (not from a file) naming a missing config ran with its trials failed
   python: |
-    from mirl_learn.sweep import SweepSpec, run_sweep
+    from mirl_learn.experiments.sweep import SweepSpec, run_sweep
     spec = SweepSpec.model_validate({"name": "made", "runs_per_point": 1, "factors": {
         "config": ["hallway", "gone.yaml"], "method": ["random"], "observability": [0.3], "observe_steps": [5]}})
     run_sweep(spec, "out", progress=False)

@@ -46,7 +46,7 @@ def model_dir(out: str, marker: str, kind: str = "clean", **meta_changes: object
     from stable_baselines3 import PPO
 
     import mirl_env  # noqa: F401
-    from mirl_learn.rl.artifacts import ENV_JSON_FORMAT, identity
+    from mirl_learn.bridges.rl.artifacts import ENV_JSON_FORMAT, identity
 
     env = gym.make(ENV_ID, observability=OBSERVABILITY)
     buf = io.BytesIO()

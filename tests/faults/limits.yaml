@@ -140,7 +140,7 @@
   files:
     spec.yaml: {python: "\"name: '\" + '[' * 150 + \"'\\nruns_per_point: 1\\nfactors:\\n  config: [hallway-v2]\\n  method: [random]\\n  observability: [0.14]\\n  observe_steps: [5]\\n\""}
   python: |
-    from mirl_learn.sweep import load_spec
+    from mirl_learn.experiments.sweep import load_spec
     spec = load_spec("spec.yaml")
     assert spec.name == "[" * 150, spec.name[:20]
   expect: ok
@@ -152,7 +152,7 @@
   python: |
     import os
     from mirl_env.maps import config_dir
-    from mirl_learn.sweep import load_spec
+    from mirl_learn.experiments.sweep import load_spec
     os.chdir(config_dir().parent)
     specs = sorted((config_dir() / "sweeps").glob("*.yaml"))
     assert specs, "no shipped specs found"
@@ -357,7 +357,7 @@
   files:
     pipe.csv: {fifo: true}
   python: |
-    from mirl_learn.results import parse_results_csv
+    from mirl_learn.experiments.results import parse_results_csv
     parse_results_csv("pipe.csv")
   expect: error
   raises: [UsageError]
@@ -368,7 +368,7 @@
   area: csv
   note: /dev/zero given as a results table
   python: |
-    from mirl_learn.results import parse_results_csv
+    from mirl_learn.experiments.results import parse_results_csv
     parse_results_csv("/dev/zero")
   expect: error
   raises: [UsageError]
@@ -379,7 +379,7 @@
   area: csv
   note: a results table written by mirl still parses
   python: |
-    from mirl_learn.results import parse_results_csv, result_columns, write_csv
+    from mirl_learn.experiments.results import parse_results_csv, result_columns, write_csv
     columns = result_columns(["patroller_0", "patroller_1"])
     write_csv("r.csv", columns, [])
     header, rows, torn = parse_results_csv("r.csv")
@@ -405,9 +405,9 @@
   note: a sweep store whose meta 'columns' value is not JSON, exported
   python: |
     import sqlite3
-    from mirl_learn.results import result_columns
-    from mirl_learn.store import create_store
-    from mirl_learn.sweep import export_results
+    from mirl_learn.experiments.results import result_columns
+    from mirl_learn.experiments.store import create_store
+    from mirl_learn.experiments.sweep import export_results
     create_store("sweep", result_columns(["patroller_0", "patroller_1"]), {"spec": 1}).close()
     conn = sqlite3.connect("sweep/results.sqlite")
     conn.execute("UPDATE meta SET value = 'not json' WHERE key = 'columns'")
@@ -425,8 +425,8 @@
   python: |
     import sqlite3
     from pathlib import Path
-    from mirl_learn.results import result_columns
-    from mirl_learn.store import create_store
+    from mirl_learn.experiments.results import result_columns
+    from mirl_learn.experiments.store import create_store
     create_store("sweep", result_columns(["patroller_0", "patroller_1"]), {"spec": 1}).close()
     conn = sqlite3.connect("sweep/results.sqlite")
     conn.execute("UPDATE meta SET value = '{oops' WHERE key = 'identity'")
@@ -436,7 +436,7 @@
         "name: tiny\nruns_per_point: 1\nfactors:\n  config: [hallway-v2]\n  method: [random]\n"
         "  observability: [0.14]\n  observe_steps: [5]\n"
     )
-    from mirl_learn.sweep import load_spec, run_sweep
+    from mirl_learn.experiments.sweep import load_spec, run_sweep
     run_sweep(load_spec("spec.yaml"), "sweep", progress=False)
   expect: error
   raises: [UsageError]
@@ -448,8 +448,8 @@
   note: a sweep store whose meta 'identity' value is JSON nested 3,000 deep
   python: |
     import sqlite3
-    from mirl_learn.results import result_columns
-    from mirl_learn.store import create_store, open_store
+    from mirl_learn.experiments.results import result_columns
+    from mirl_learn.experiments.store import create_store, open_store
     create_store("sweep", result_columns(["patroller_0", "patroller_1"]), {"spec": 1}).close()
     conn = sqlite3.connect("sweep/results.sqlite")
     conn.execute("UPDATE meta SET value = ? WHERE key = 'identity'", ("[" * 3000 + "]" * 3000,))
@@ -466,9 +466,9 @@
   note: a sound store whose identity nests a few levels still exports its rows
   python: |
     from pathlib import Path
-    from mirl_learn.results import result_columns
-    from mirl_learn.store import Owner, create_store
-    from mirl_learn.sweep import export_results
+    from mirl_learn.experiments.results import result_columns
+    from mirl_learn.experiments.store import Owner, create_store
+    from mirl_learn.experiments.sweep import export_results
     columns = result_columns(["patroller_0", "patroller_1"])
     with create_store("sweep", columns, {"spec": {"factors": {"a": [[1, 2]]}}}) as store:
         store.put(dict.fromkeys(columns, "") | {"trial_id": "t1", "outcome": "goal"}, Owner.this_process())

@@ -67,7 +67,7 @@
     from fault_helpers import model_dir
     model_dir("model", marker, "clean", env_id="mirl/Penetrate-Office-v2")
   python: |
-    from mirl_learn.rl import make_eval_env
+    from mirl_learn.bridges.rl import make_eval_env
     make_eval_env("model")
   expect: error
   raises: [UsageError]

@@ -1,4 +1,4 @@
-# Faults around a sweep's store (mirl_learn/store.py, mirl_learn/sweep), run in-process by
+# Faults around a sweep's store (mirl_learn/experiments/store.py, mirl_learn/sweep), run in-process by
 # scripts/faults.py. The faults that need a mount, a file size limit or a signal are in
 # tests/test_store_faults.py.
 
@@ -17,7 +17,7 @@
   failed_at_base: false
   check: |
     import sqlite3
-    from mirl_learn.sweep import load_spec, trials
+    from mirl_learn.experiments.sweep import load_spec, trials
     ids = {r[0] for r in sqlite3.connect("out/results.sqlite").execute("SELECT trial_id FROM results")}
     if ids != {t.trial_id for t in trials(load_spec("a.yaml"))}:
         raise AssertionError(f"lost: the first sweep's rows are not all there, or others joined them: {ids}")
@@ -39,7 +39,7 @@
   failed_at_base: false
   check: |
     import sqlite3
-    from mirl_learn.sweep import load_spec, trials
+    from mirl_learn.experiments.sweep import load_spec, trials
     conn = sqlite3.connect("out/results.sqlite")
     ids = {r[0] for r in conn.execute("SELECT trial_id FROM results")}
     if ids != {t.trial_id for t in trials(load_spec("a.yaml"))}:
@@ -60,7 +60,7 @@
   failed_at_base: false
   check: |
     import sqlite3
-    from mirl_learn.sweep import load_spec, trials
+    from mirl_learn.experiments.sweep import load_spec, trials
     conn = sqlite3.connect("out/results.sqlite")
     ids = {r[0] for r in conn.execute("SELECT trial_id FROM results")}
     first = {t.trial_id for t in trials(load_spec("a.yaml"))}

@@ -1,0 +1,32 @@
+"""The subject L: what it may see, how it decides, and one trial of it.
+
+* :mod:`.policy`: the policy protocol every method implements (:class:`SubjectPolicy`, the
+  :class:`SubjectView` it is handed, its :class:`SubjectSettings` and :class:`Report`);
+* :mod:`.methods`: the methods by name (and :func:`~.methods.register_method` for new ones);
+* :mod:`.planning`: the planning methods' shared policy (observe, learn, project, plan, go),
+  with its planners: :mod:`.react` (re-plan every step, the default), :mod:`.routes` (a
+  shortest route and its best start time, over :mod:`.paths`) and :mod:`.planner` (the
+  paper's time-indexed MDP);
+* :mod:`.clairvoyant`: the bound on any subject; :mod:`.trial`: one penetration trial, judged.
+
+``from mirl_learn.subject import SubjectView`` (the protocol's names) works as it did when
+this package was one module.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
+
+__all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
+
+
+def __getattr__(name: str) -> Any:
+    """The other names of :mod:`.policy` (``PLANNERS``, ``DYNAMICS``, ...), as when this was one module."""
+    from mirl_learn.subject import policy
+
+    try:
+        return getattr(policy, name)
+    except AttributeError:
+        raise AttributeError(f"module 'mirl_learn.subject' has no attribute {name!r}") from None
