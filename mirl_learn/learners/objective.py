@@ -122,7 +122,7 @@ def initial_weights(model: WorldModel, p: PatrollerTerms, use_maxent: bool) -> F
 class StarObjective:
     """mIRL*'s objective for one patroller, ``f(x) = sqrt(z_5^2 + |z_8|^2)`` at weights ``x``
     (scaled to unit norm; 1e12 at the origin), with the pieces it is made of, for the fit and
-    for diagnosis (``scripts/diagnose_objective.py``)."""
+    for diagnosis (``research/diagnose_objective.py``)."""
 
     def __init__(self, model: WorldModel, obs: Observations, n: int, *, without_interactions: bool = False):
         self.patroller = PatrollerTerms(model, obs, n, without_interactions=without_interactions)

@@ -52,7 +52,7 @@ def search_weights(
     it is. The objective is a step function of the weights almost everywhere (it reads
     them through a greedy policy), so that run stalls on the plateau around ``x0`` and may
     end on another point of equal value, i.e. another policy: it made the MaxEnt start
-    worse as often as better (``scripts/diagnose_objective.py``). ``"best"``: the authors'
+    worse as often as better (``research/diagnose_objective.py``). ``"best"``: the authors'
     restarts (three runs, the evaluations split between them, each from the best point so
     far with a simplex of steps of 0.25 on unit-norm weights, wide enough to cross policy
     changes), and a point replaces the best only if it is better by more than Nelder-Mead's

@@ -1,6 +1,6 @@
 """Why mIRL*'s search makes its MaxEnt start worse: the objective against the truth, fit by fit.
 
-    .venv/bin/python scripts/diagnose_objective.py [--config hallway-v2] [--seeds 6] [--first-seed 0]
+    .venv/bin/python research/diagnose_objective.py [--config hallway-v2] [--seeds 6] [--first-seed 0]
         [--observability 0.14 0.43 1.0] [--observe-steps 100] [--json]
 
 For each observability and seed, L watches from S for ``--observe-steps`` steps (a

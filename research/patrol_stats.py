@@ -1,6 +1,6 @@
 """How cyclic are the patrols? Reversals away from the route's turning points, and lap times.
 
-    .venv/bin/python scripts/patrol_stats.py [--configs hallway hallway-v1 office office-v1]
+    .venv/bin/python research/patrol_stats.py [--configs hallway hallway-v1 office office-v1]
                                              [--episodes 20] [--steps 2000] [--seed 0]
 
 Each patroller follows its true policy in the world (interactions included; L holds still

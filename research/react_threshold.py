@@ -1,7 +1,7 @@
 """How the reacting subject's go threshold trades detections against timeouts: the measurement
 behind ``SubjectSettings.threshold``'s default.
 
-    .venv/bin/python scripts/react_threshold.py [--config hallway-v2] [--method known-policy]
+    .venv/bin/python research/react_threshold.py [--config hallway-v2] [--method known-policy]
         [--thresholds 0.5 0.7 0.8 0.9 0.95] [--settings 1.0:100 0.14:50] [--seeds 60]
         [--first-seed 1000000] [--workers 2] [--json]
 

@@ -1,7 +1,7 @@
 """Do mIRL*+Interaction's equilibrium weights identify the true equilibrium? The paper's
 distance weights beside the filter's evidence, with and without a seen interaction.
 
-    .venv/bin/python scripts/equilibrium_weights.py [--config hallway-v2] [--seeds 8]
+    .venv/bin/python research/equilibrium_weights.py [--config hallway-v2] [--seeds 8]
         [--observability 0.14 0.43 1.0] [--observe-steps 50 100 200] [--policies learned|true] [--json]
 
 For each observability, observation time and seed, L watches from S (a ``PatrolWorld``
