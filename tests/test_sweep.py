@@ -610,3 +610,16 @@ def test_paired_table_tests_the_pairs_it_is_asked_for() -> None:
     )
     assert bad.returncode == 2
     assert "--pair names ['rl (hybrid)']" in bad.stderr
+
+
+def test_the_code_version_names_the_checkouts_commit() -> None:
+    """A store records the commit it was made at: the checkout's HEAD, wherever the sweep module sits."""
+    import subprocess
+
+    from mirl_learn.experiments.sweep import code_version
+
+    root = Path(__file__).resolve().parents[1]
+    if not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+    assert code_version()["commit"] == head.stdout.strip()

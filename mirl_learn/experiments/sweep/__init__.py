@@ -111,7 +111,9 @@ __all__ = [
 
 def _git_commit() -> str | None:
     """The commit of the checkout mirl runs from, if it runs from one (and git is there)."""
-    root = Path(__file__).resolve().parents[2]
+    import mirl_learn
+
+    root = Path(mirl_learn.__file__).resolve().parents[1]  # the checkout holding the package
     if not (root / ".git").exists():
         return None
     try:
