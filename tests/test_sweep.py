@@ -227,6 +227,7 @@ def test_malformed_spec_names_the_field(tmp_path, change, field):
             "mirl has no option 'init'; it takes ['max_evaluations', 'samples', 'search', 'seed']",
         ),
         ("{mirl-interaction: {seed: -2}}", "method_options.mirl-interaction.seed"),
+        ("{mirl-interaction: {samples: -1}}", "method_options.mirl-interaction.samples"),
         ("{mirl-interaction: {search: anneal}}", "search must be one of ['global', 'best', 'paper']"),
         ("{rl: {model: [a, b]}}", "method_options.rl.model"),
         ("{rl: {model: runs/x, deterministic: 1}}", "method_options.rl.deterministic"),
@@ -245,6 +246,9 @@ def test_method_options_are_typed_per_method(tmp_path, monkeypatch, options, mes
     _rl_model(tmp_path / "runs" / "x", "hallway", 0.3)
     good = load_spec(spec("{mirl: {max_evaluations: 5}, rl: {model: runs/x, deterministic: false}}"))
     assert good.method_options["mirl"] == {"max_evaluations": 5}
+    # samples: 0 (no screen) is a count the methods take, as mirl-em's start from the MaxEnt fit
+    unscreened = load_spec(spec("{mirl: {samples: 0}, mirl-interaction: {samples: 0}, rl: {model: runs/x}}"))
+    assert unscreened.method_options["mirl"] == {"samples": 0}
 
 
 def _rl_model(directory: Path, config: str, observability: float) -> None:

@@ -11,3 +11,7 @@ factors:
   observe_steps: [50, 100, 200]
 subject:
   planner: routes   # measured with the route planner (the default before the reacting subject)
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl: {search: paper}
+  mirl-interaction: {search: paper}

@@ -13,3 +13,6 @@ factors:
   max_steps: [400, 800]
 subject:
   planner: routes   # measured with the route planner (the default before the reacting subject)
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}

@@ -12,3 +12,7 @@ factors:
   observe_steps: [100]
 subject:
   planner: routes   # these tables were measured with the route planner
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+  mirl: {search: paper}

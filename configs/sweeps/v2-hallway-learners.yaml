@@ -10,3 +10,7 @@ factors:
   method: [maxent, mirl, mirl-interaction]
   observability: [1.0]
   observe_steps: [100]
+method_options:
+  # made with the kept-best search, the default before the global search
+  mirl: {search: best}
+  mirl-interaction: {search: best}

@@ -9,3 +9,7 @@ factors:
   method: [clairvoyant, known-policy, mirl-interaction, mirl, random]
   observability: [0.14]
   observe_steps: [50]
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+  mirl: {search: paper}

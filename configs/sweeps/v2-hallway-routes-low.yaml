@@ -11,3 +11,6 @@ factors:
   observe_steps: [50]
 subject:
   planner: routes
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}

@@ -9,3 +9,7 @@ factors:
   method: [clairvoyant, known-policy, mirl-interaction, mirl, random]
   observability: [1.0]
   observe_steps: [100]
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+  mirl: {search: paper}

@@ -11,3 +11,6 @@ factors:
   observe_steps: [100]
 subject:
   dynamics: given
+method_options:
+  # made with the kept-best search, the default before the global search
+  mirl-interaction: {search: best}

@@ -21,4 +21,9 @@ factors:
   - 200
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl: {search: paper}
+  mirl-interaction: {search: paper}
+subject:
+  planner: routes   # made with the route planner, the default before the reacting subject

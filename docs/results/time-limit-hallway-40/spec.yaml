@@ -17,4 +17,8 @@ factors:
   max_steps:
   - 400
   - 800
-method_options: {}
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+subject:
+  planner: routes   # made with the route planner, the default before the reacting subject

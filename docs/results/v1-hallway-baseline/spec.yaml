@@ -16,4 +16,9 @@ factors:
   - 100
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+  mirl: {search: paper}
+subject:
+  planner: routes   # made with the route planner, the default before the reacting subject

@@ -9,3 +9,6 @@ factors:
   method: [mirl-em]
   observability: [1.0]
   observe_steps: [100]
+method_options:
+  # made before mirl-em's screened start: from the MaxEnt fit (samples 0), ridge 0.1, 5 L-BFGS steps an M-step
+  mirl-em: {samples: 0, l2: 0.1, m_iter: 5}

@@ -13,6 +13,8 @@ factors:
   - 100
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made with the kept-best search, the default before the global search
+  mirl-interaction: {search: best}
 subject:
   dynamics: estimated

@@ -14,5 +14,8 @@ factors:
   - 50
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made with the kept-best search, the default before the global search
+  mirl: {search: best}
+  mirl-interaction: {search: best}
 subject: {}

@@ -13,6 +13,8 @@ factors:
   - 100
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
 subject:
   planner: routes

@@ -16,5 +16,8 @@ factors:
   - 100
   max_steps:
   - null
-method_options: {}
+method_options:
+  # made before mIRL*'s search had options: the paper's single Nelder-Mead run
+  mirl-interaction: {search: paper}
+  mirl: {search: paper}
 subject: {}

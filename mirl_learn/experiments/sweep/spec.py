@@ -65,6 +65,8 @@ MAX_SPEC_BYTES = 1_000_000
 
 _Name = Annotated[StrictStr, Field(min_length=1, max_length=4096)]
 _Count = Annotated[StrictInt, Field(ge=1, le=10**9)]
+#: A count that may be 0 (``samples``: no screen, as the methods themselves accept).
+_Whole = Annotated[StrictInt, Field(ge=0, le=10**9)]
 _Seed = Annotated[StrictInt, Field(ge=0, le=2**63 - 1)]
 _Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 _Probability = Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)]
@@ -75,10 +77,10 @@ _Scalar = Annotated[
 #: The types of the shipped methods' options in a spec; another method's options are
 #: checked by name against the method itself and must be scalars (a bool, number, string or null).
 OPTION_TYPES: dict[str, dict[str, Any]] = {
-    "mirl": {"max_evaluations": _Count, "search": _Name, "samples": _Count, "seed": _Seed},
+    "mirl": {"max_evaluations": _Count, "search": _Name, "samples": _Whole, "seed": _Seed},
     "mirl-interaction": {
         "max_evaluations": _Count,
-        "samples": _Count,
+        "samples": _Whole,
         "rollouts_per_candidate": _Count,
         "seed": _Seed,
         "search": _Name,
@@ -90,7 +92,7 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "l2": _Positive,
         "jump": _Probability,
         "m_iter": _Count,
-        "samples": _Count,
+        "samples": _Whole,
         "seed": _Seed,
         "noise": _Name,
     },
