@@ -10,8 +10,8 @@ vectorization_mode="vector_entry_point")``) runs ``--vector-envs`` sub-envs for
 ``--vector-steps`` steps of uniformly random actions (all valid), autoresetting as it does;
 its rate is num_envs * steps / seconds. The best of ``--repeats`` runs is reported. Targets:
 the subject env at least 3x MiniGrid-Empty-8x8 and at least 0.3x FrozenLake-v1, the parallel
-env at least 20,000 steps per second on the hallway (issue 2); the vector env at 1,024 envs at
-least 10x FrozenLake-v1's single-env steps per second (issue 10).
+env at least 20,000 steps per second on the hallway; the vector env at 1,024 envs at least
+10x FrozenLake-v1's single-env steps per second.
 """
 
 from __future__ import annotations

@@ -37,16 +37,15 @@ How the comparison is kept fair:
   on this shared 2-core machine is also faster and steadier than two) and is timed as the
   median of ``--repeats`` runs after one warm-up.
 
-The held-out MDPs (issue 12, item 5) are patroller MDPs on maps no kernel was tuned on:
-ring corridors with random walls (:func:`ring_corridor`, seeded), a 25 x 25 ring of 3 lanes
-(792 states) and a 56 x 56 ring of 5 lanes (2,980 states), built through the same map and
-config machinery as the shipped maps and timed by the same rules in the same run; the
-table marks them ``held out`` (JSON: ``"held_out": true``).
+The held-out MDPs are patroller MDPs on maps no kernel was tuned on: ring corridors with
+random walls (:func:`ring_corridor`, seeded), a 25 x 25 ring of 3 lanes (792 states) and a
+56 x 56 ring of 5 lanes (2,980 states), built through the same map and config machinery as
+the shipped maps and timed by the same rules in the same run; the table marks them
+``held out`` (JSON: ``"held_out": true``).
 
 Targets: soft VI + visitation at least 30x faster than imitation at about 800 states and at
-least 50x at about 3,000, on the held-out rings as on the maps (issue 12, item 5; issue 3 had
-20x and 50x), and 10^5 states in under 2 s (issue 3). The table ends with each measured
-MDP's verdict against them.
+least 50x at about 3,000, on the held-out rings as on the maps, and 10^5 states in under
+2 s. The table ends with each measured MDP's verdict against them.
 """
 
 from __future__ import annotations
@@ -164,7 +163,7 @@ def imitation_run(python: Path, mdp: TabularMDP, ours, repeats: int) -> tuple[fl
 
 
 def targets(rows: list[dict]) -> list[str]:
-    """The issue's targets against ``rows``: one line each, met or not (or not measured)."""
+    """The targets against ``rows``: one line each, met or not (or not measured)."""
     lines = []
     for lo, hi, want in ((600, 1200, 30), (2000, 4500, 50)):
         for r in rows:

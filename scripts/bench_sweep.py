@@ -4,7 +4,7 @@
 
 Runs the same small hallway sweep (observability 0.3, 100 observed steps) into two
 temporary directories, once with one worker and once with two, and prints trials per
-second and the speed-up. Target (issue 5): at least 1.8x from the second worker. Each
+second and the speed-up. Target: at least 1.8x from the second worker. Each
 worker runs on one thread (OMP/OpenBLAS/MKL limited to one, set before numpy loads).
 """
 

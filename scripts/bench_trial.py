@@ -20,8 +20,7 @@ Everything runs on one core: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and
 ``MKL_NUM_THREADS`` are set to 1 before numpy is first imported.
 
 Targets: a reacting trial in at most 2 s median on the hallway and 5 s on the office, for
-known-policy and mirl-interaction (issue 11); a mirl-em fit in at most 1 s on the hallway
-(issue 12).
+known-policy and mirl-interaction; a mirl-em fit in at most 1 s on the hallway.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The learners side by side on paired observations: issue 12's grid.
+"""The learners side by side on paired observations: the grid of learners.
 
     .venv/bin/python scripts/learner_grid.py run [--config hallway-v1] [--observability 0.14 0.29 0.43 1.0]
         [--steps 50 200] [--seeds 100] [--first-seed 2000000] [--methods maxent mirl mirl-interaction mirl-em]
@@ -61,7 +61,7 @@ and mean entropy with and without a seen interaction, the mean prediction at +1 
 and the median fit time; then paired tests (t-test and Wilcoxon signed-rank, scipy):
 each fitted method against the MaxEnt fit it starts from, ``mirl-em`` against
 ``mirl-interaction``, and ``estimated`` against ``given`` for every method; and last the
-issue's aims, each with its verdict.
+grid's aims, each with its verdict.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ from mirl_learn.learners.projection import Tracker
 from mirl_learn.subject.methods import available_methods, get_method
 from mirl_learn.subject.planning import PlanningPolicy
 
-#: The grid's defaults (issue 12's "Done when").
+#: The grid's defaults (the grid its aims are judged on).
 DEFAULT_CONFIG = "hallway-v1"
 DEFAULT_OBSERVABILITY = (0.14, 0.29, 0.43, 1.0)
 DEFAULT_STEPS = (50, 200)

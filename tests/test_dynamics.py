@@ -1,4 +1,4 @@
-"""L's estimate of the patrollers' transition model (issue 12, item 6)."""
+"""L's estimate of the patrollers' transition model."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The equilibrium evidence (issue 12, item 2): a particle filter's likelihood of L's
-sightings under each candidate profile."""
+"""The equilibrium evidence: a particle filter's likelihood of L's sightings under each
+candidate profile."""
 
 from __future__ import annotations
 

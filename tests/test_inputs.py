@@ -1,4 +1,4 @@
-"""The inputs of issue 13 that were read silently wrong: what a config or map argument means
+"""Inputs that must never be read silently wrong: what a config or map argument means
 (a shipped name or a path, never a guess), strict config values, the map size limit, and
 ``mirl record``'s resume. Each case ends in one clear line naming the file, field or
 argument (exit code 2 from the CLI), before any work; tests/test_envs.py and

@@ -1,4 +1,4 @@
-"""scripts/learner_grid.py: issue 12's grid of learners on paired observations (a tiny grid)."""
+"""scripts/learner_grid.py: the grid of learners on paired observations (a tiny grid)."""
 
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ def test_recovers_the_true_policy_from_2000_steps(hallway, seed):
     result = maxent_irl(patroller_mdp(hallway, 0), hallway.phi, demos)
     assert result.converged
     assert np.isfinite(result.weights).all()
-    # the criterion: the same action as the true policy on at least 95% of the states
+    # the criterion: the same action as the true policy on at least 95% of the states
     assert policy_agreement(result.policy, hallway.true_policy[0]) >= 0.95
     # and an optimal action for the true reward (ties either way) on at least 98%
     assert near_optimal_agreement(result.policy, hallway.true_Q[0]) >= 0.98

@@ -56,8 +56,9 @@ def test_full_observation_recovers_policies_and_equilibrium() -> None:
     Measured over 20 fits (seeds 0-9) with the projection on the world's sampling rule:
     0.887 to 1.0, mean 0.974 (on the old rule: 0.927 to 1.0, mean 0.979). The low fit
     (seed 3, patroller_1) starts at 0.952 from MaxEnt and Nelder-Mead lowers the objective
-    from 4.95 to 2.12 while it loses agreement: the optimiser defect of issue 12, so a
-    floor of 0.9 on every fit held by luck of the draws."""
+    from 4.95 to 2.12 while it loses agreement: the optimiser defect of the paper's single
+    Nelder-Mead run (docs/design-notes.md), so a floor of 0.9 on every fit held by luck of
+    the draws."""
     agreements = []
     for seed in range(5):
         model, obs = watch(1.0, 1000, seed=seed)

@@ -1,4 +1,4 @@
-"""mIRL*'s search over weights and the MaxEnt method it starts from (issue 12, item 1)."""
+"""mIRL*'s search over weights and the MaxEnt method it starts from."""
 
 from __future__ import annotations
 
@@ -122,8 +122,8 @@ def test_the_maxent_method_runs_a_trial() -> None:
 
 
 def test_expected_features_count_only_the_moves_l_tells_apart() -> None:
-    """Issue 12, item 3: the expected seen features leave out what the observed ones drop
-    (moves out of L's view, and an executed action another action would explain)."""
+    """The expected seen features leave out what the observed ones drop (moves out of L's
+    view, and an executed action another action would explain)."""
     from mirl_learn.learners.objective import PatrollerTerms
     from mirl_learn.learners.observations import identifiable_actions
 

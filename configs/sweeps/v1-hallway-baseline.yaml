@@ -1,4 +1,4 @@
-# The v1 hallway's first measurement (issue 11): every method beside the bound, on the same
+# The v1 hallway's first measurement: every method beside the bound, on the same
 # episodes, at the two corners of the paper's range: everything visible after 100 observed
 # steps, and 2 of 14 cells after 50. The subject is today's route planner (the reacting
 # subject is still to come).

@@ -1,4 +1,4 @@
-# mIRL-EM with its screened start (session 9; the default since) on the episodes of
+# mIRL-EM with its screened start (the default) on the episodes of
 # v1-hallway-react (same root seed and point), so that its rows pair with that sweep's
 # mIRL-EM from the MaxEnt start, known-policy and the clairvoyant bound, and with
 # v1-hallway-global's mIRL* and mIRL*+Interaction.

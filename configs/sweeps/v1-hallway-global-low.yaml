@@ -1,7 +1,6 @@
-# The paper's two learners with the global search (issue 12, item 1; the default since
-# commit 84d06c3) on the episodes of v1-hallway-react-low (same root seed and point), so
-# that their rows pair with that sweep's kept-best mIRL*+Interaction, mIRL-EM,
-# known-policy and the clairvoyant bound.
+# The paper's two learners with the global search (the default) on the episodes of
+# v1-hallway-react-low (same root seed and point), so that their rows pair with that
+# sweep's kept-best mIRL*+Interaction, mIRL-EM, known-policy and the clairvoyant bound.
 name: v1-hallway-global-low
 root_seed: 2026
 runs_per_point: 200

@@ -1,6 +1,6 @@
-# mIRL-EM (issue 12, item 4) on the episodes of v2-hallway-low and v2-hallway-learners-low
-# (same root seed, config and point), so that the bound, known-policy and the other
-# learners there pair with these rows. The reacting subject.
+# mIRL-EM on the episodes of v2-hallway-low and v2-hallway-learners-low (same root seed,
+# config and point), so that the bound, known-policy and the other learners there pair
+# with these rows. The reacting subject.
 name: v2-hallway-em-low
 root_seed: 2026
 runs_per_point: 200

@@ -1,6 +1,6 @@
-# Issue 12, item 6: L estimates the patrollers' noise from its sightings instead of being
-# told it. The same episodes as v2-hallway (same root seed, config and point), where L is
-# told the world's true noise: what estimating costs when the truth was on offer.
+# L estimates the patrollers' noise from its sightings instead of being told it. The same
+# episodes as v2-hallway (same root seed, config and point), where L is told the world's
+# true noise: what estimating costs when the truth was on offer.
 name: v2-hallway-estimated
 root_seed: 2026
 runs_per_point: 200

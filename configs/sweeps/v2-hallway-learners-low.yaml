@@ -1,7 +1,7 @@
-# The v2 hallway's learners after issue 12's first fixes (the kept-best search, features
-# counted alike), with MaxEnt alone beside them: what each step of the learner adds. The
-# same episodes as v2-hallway-low (same root seed, config and point), so the
-# bound and known-policy there pair with these rows. The reacting subject.
+# The v2 hallway's learners with the kept-best search and features counted alike, with
+# MaxEnt alone beside them: what each step of the learner adds. The same episodes as
+# v2-hallway-low (same root seed, config and point), so the bound and known-policy there
+# pair with these rows. The reacting subject.
 name: v2-hallway-learners-low
 root_seed: 2026
 runs_per_point: 200

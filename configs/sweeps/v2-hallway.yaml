@@ -1,4 +1,4 @@
-# The v2 hallway (issue 11): L's view moves with it once it leaves S. Every method beside
+# The v2 hallway: L's view moves with it once it leaves S. Every method beside
 # the bound on the same 200 episodes (seeds from root_seed and the point, not the method).
 # The subject is the reacting one (the default planner).
 name: v2-hallway

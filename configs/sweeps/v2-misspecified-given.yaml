@@ -1,4 +1,4 @@
-# Issue 12, item 6: the world's patrollers stall (hallway-v2) but L is told the paper's
+# The world's patrollers stall (hallway-v2) but L is told the paper's
 # uniform 0.67 noise (hallway-v2-misspecified). dynamics: given. The given and estimated
 # sweeps share their episodes (same root seed, config and point).
 name: v2-misspecified-given

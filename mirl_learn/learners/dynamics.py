@@ -1,12 +1,11 @@
 """L's estimate of the patrollers' transition model, from its own sightings.
 
-The paper's learner is told the patrollers' transition function (Sec. 2). Issue 11's
-study showed what a wrong one costs: L assuming the paper's uniform 33% failure on robots
-that stall made known-policy no better than random. The authors' follow-up (IJCAI 2015,
-AIJ 2018) learns it instead. :func:`estimate_noise` does the part that decides success
-here: the probability ``success`` that an intended action happens, and what a failed one
-does (``stall``: STOP; ``uniform``: one of the other actions), by maximum likelihood over
-the moves L saw.
+The paper's learner is told the patrollers' transition function (Sec. 2). A wrong one is
+costly: L assuming the paper's uniform 33% failure on robots that stall made known-policy
+no better than random. The authors' follow-up (IJCAI 2015, AIJ 2018) learns it instead.
+:func:`estimate_noise` does the part that decides success here: the probability
+``success`` that an intended action happens, and what a failed one does (``stall``: STOP;
+``uniform``: one of the other actions), by maximum likelihood over the moves L saw.
 
 Each observed pair is a pose ``s`` and the executed action ``e`` that explains the next
 sighting (only moves L can tell apart; :func:`~mirl_learn.learners.observations.identifiable_actions`).

@@ -3,8 +3,8 @@
 mIRL*+Interaction weighs the candidate equilibria (Table 1's profiles) it considers when L
 saw no interaction. The paper's weights compare visitation *counts* (Eq. 11): by the end of
 a window, two profiles that shift the patrollers' phase differently leave nearly the same
-counts behind, so the weights come out nearly uniform (issue 12 measured 0.19-0.21 for five
-candidates every time). What a profile changes is *when* L sees the patrollers after an
+counts behind, so the weights come out nearly uniform (0.19-0.21 for five candidates every
+time, as measured). What a profile changes is *when* L sees the patrollers after an
 unseen interaction. :func:`equilibrium_evidence` scores exactly that: for each candidate it
 runs a particle filter of the patrollers (:class:`~mirl_learn.learners.projection.Tracker`, the
 learned policies, L's model noise, every particle interacting by that candidate) through

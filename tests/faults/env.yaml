@@ -508,7 +508,7 @@
 
 - id: aec-step-before-reset
   area: env
-  note: mirl_env.env().step(1) before reset (at 47ebb48 PettingZoo's AssertionError, not the other envs' reset error)
+  note: mirl_env.env().step(1) before reset (the other envs' reset error, not PettingZoo's AssertionError)
   python: |
     import mirl_env
     env = mirl_env.env(map="hallway-v2")

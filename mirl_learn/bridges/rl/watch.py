@@ -1,9 +1,9 @@
 """The hybrid baseline's extra input: L's projected watch, from a model of the patrollers it learned.
 
 Model-free RL sees the sightings and nothing else; the planners see a forecast of where
-the patrollers will be, from the model L learned. The hybrid agent (issue 14, item 2) is
-the same RL agent given that forecast as part of its observation, so that a comparison
-with plain RL and with the planner shows what each lacks.
+the patrollers will be, from the model L learned. The hybrid agent is the same RL agent
+given that forecast as part of its observation, so that a comparison with plain RL and
+with the planner shows what each lacks.
 
 What the agent is given, at every step from the fit on (:class:`ProjectedWatch`):
 
