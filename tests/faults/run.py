@@ -3,7 +3,7 @@
     python tests/faults/run.py                 # every case, counts by verdict and by area
     python tests/faults/run.py -k spec -v      # the cases whose id or area contains "spec", one line each
     python tests/faults/run.py --json out.json # the verdicts as JSON
-    python tests/faults/run.py --isolate       # each case in a process of its own (4 GiB, 60 s)
+    python tests/faults/run.py --isolate       # each case in a process of its own (8 GiB, its timeout)
 
 ``--isolate`` is for judging code that may not survive a case (an older commit, through
 ``PYTHONPATH``): a case that exhausts its memory or dies is a ``traceback``, one that runs
@@ -287,7 +287,7 @@ def _judge(case: dict[str, Any], namespace: dict[str, Any], marker: Path) -> Out
     return Outcome(case, "clear error" if wants_error else "held", detail)
 
 
-def run_isolated(case: dict[str, Any], memory: int = 4 << 30, cases: Path = CASES) -> Outcome:
+def run_isolated(case: dict[str, Any], memory: int = 8 << 30, cases: Path = CASES) -> Outcome:
     """:func:`run_case` in a child process capped at ``memory`` bytes of address space."""
     import resource
     import subprocess
@@ -331,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-k", default="", help="only cases whose id or area contains this")
     parser.add_argument("-v", "--verbose", action="store_true", help="one line per case")
     parser.add_argument("--json", default=None, help="write the verdicts to this JSON file")
-    parser.add_argument("--isolate", action="store_true", help="each case in a child process (4 GiB)")
+    parser.add_argument("--isolate", action="store_true", help="each case in a child process (8 GiB)")
     parser.add_argument("--cases", default=str(CASES), help="the folder of case files (default tests/faults)")
     parser.add_argument("--case", default=None, help=argparse.SUPPRESS)  # one case by id (the child's)
     args = parser.parse_args(argv)
