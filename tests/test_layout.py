@@ -3,8 +3,10 @@ job, and mirl_learn uses only mirl_env's public names.
 
 Every import statement counts, wherever it stands (module top, inside a function, under
 ``TYPE_CHECKING``): a cycle through a lazy import is still a cycle of the design. Importing
-``a.b.c`` runs ``a.b``'s ``__init__`` too, so a subpackage's ``__init__`` is an edge of every
-import of its modules (the top packages' own ``__init__`` files import nothing eagerly).
+``a.b.c`` from outside ``a.b`` runs ``a.b``'s ``__init__`` too, so a subpackage's ``__init__``
+is an edge of every such import of its modules. The top packages' own ``__init__`` files are
+left out: every module of the package imports them (mirl_learn's loads its names lazily;
+mirl_env's re-exports its public names).
 """
 
 from __future__ import annotations
