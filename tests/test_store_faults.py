@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from procs import children, running
 
 import mirl_env.files
 import mirl_learn
@@ -411,27 +412,6 @@ def test_a_full_disk_under_the_atomic_writer_is_a_clear_error(tmp_path, capsys, 
 # -- signals mid-sweep ----------------------------------------------------------------------------------------
 
 
-def _stat(pid: int) -> list[str] | None:
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return text[text.rfind(")") + 2 :].split()
-
-
-def _children(pid: int) -> list[int]:
-    return [
-        int(d.name)
-        for d in Path("/proc").iterdir()
-        if d.name.isdigit() and (fields := _stat(int(d.name))) is not None and int(fields[1]) == pid
-    ]
-
-
-def _running(pid: int) -> bool:
-    fields = _stat(pid)
-    return fields is not None and fields[0] not in ("Z", "X")
-
-
 def _rows_so_far(out: Path) -> dict[str, dict[str, Any]]:
     try:
         return _rows(out)
@@ -469,7 +449,7 @@ def test_a_signal_mid_sweep_stops_it_cleanly_and_it_resumes(tmp_path, sig, to_gr
         while not (seen := _rows_so_far(out)) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.02)
         assert seen, f"no row in {out} (the sweep ended with {proc.poll()})"
-        pool = _children(proc.pid)
+        pool = children(proc.pid)
         assert len(pool) >= (workers if workers > 1 else 0)
         if to_group:
             os.killpg(proc.pid, sig)
@@ -483,9 +463,9 @@ def test_a_signal_mid_sweep_stops_it_cleanly_and_it_resumes(tmp_path, sig, to_gr
     assert proc.returncode == 130, err
     assert err.strip() == "mirl sweep: interrupted"
     end = time.monotonic() + 10
-    while [w for w in pool if _running(w)] and time.monotonic() < end:
+    while [w for w in pool if running(w)] and time.monotonic() < end:
         time.sleep(0.05)
-    assert not [w for w in pool if _running(w)], "workers still run after the sweep stopped"
+    assert not [w for w in pool if running(w)], "workers still run after the sweep stopped"
     _kept(seen, out)
     stopped = _rows(out)
     assert 0 < len(stopped) < 12  # stopped in the middle

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from procs import children, running
 
 from mirl_learn.errors import UsageError
 from mirl_learn.experiments.sweep import (
@@ -431,27 +432,6 @@ def _wait_for_rows(out: Path, n: int, proc: subprocess.Popen, timeout: float = 1
     raise AssertionError(f"no {n} rows in {out} (process ended with {proc.poll()})")
 
 
-def _stat(pid: int) -> list[str] | None:
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return text[text.rfind(")") + 2 :].split()
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit() and (fields := _stat(int(d.name))) is not None and int(fields[1]) == pid:
-            out.append(int(d.name))
-    return out
-
-
-def _running(pid: int) -> bool:
-    fields = _stat(pid)
-    return fields is not None and fields[0] not in ("Z", "X")
-
-
 def _assert_exactly_once(out: Path, spec_path: Path, uninterrupted) -> None:
     rows = read_results(out)
     ids = [r["trial_id"] for r in rows]
@@ -499,14 +479,14 @@ def test_the_workers_of_a_killed_sweep_exit_with_it(tmp_path, uninterrupted):
     cmd = _sweep_cmd(spec_path, out, "--workers", "2")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _wait_for_rows(out, 2, proc)
-    workers = _children(proc.pid)
+    workers = children(proc.pid)
     assert len(workers) >= 2
     proc.send_signal(signal.SIGKILL)  # the sweep alone: its workers are not told
     proc.wait()
     deadline = time.time() + 20
-    while time.time() < deadline and any(_running(w) for w in workers):
+    while time.time() < deadline and any(running(w) for w in workers):
         time.sleep(0.1)
-    assert not [w for w in workers if _running(w)], "orphaned workers still run"
+    assert not [w for w in workers if running(w)], "orphaned workers still run"
     assert _rows_in(out) < 12
     subprocess.run(cmd, check=True, capture_output=True)
     _assert_exactly_once(out, spec_path, uninterrupted)
