@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from mirl_learn.learners.learned import Learned
 
 __all__ = [
+    "accuracy_states",
     "behaviour_accuracy",
     "equilibrium_identification",
     "near_optimal_agreement",
@@ -88,8 +89,7 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     true_pi = np.asarray(model.true_policy)
     pi = np.asarray(learned.policies)
     N = true_pi.shape[0]
-    partners = model.interaction.partners.tocoo()
-    p, q = partners.row, partners.col
+    p, q = _interaction_states(model)
     rule = model.interaction
     first = rule.macro_table[:, 0]  # each strategy's first action, under the world's macros
     true_eq = tuple(model.config.interaction.equilibrium)
@@ -100,7 +100,7 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     for n in range(N):
         agree[n] = float((pi[n] == true_pi[n]).sum())
         total[n] = float(len(true_pi[n]))
-    if N >= 2 and model.config.interaction.enabled and len(p):
+    if len(p):
         for role, poses in ((0, p), (1, q)):
             if learned_eq is not None:
                 hits = np.full(len(poses), int(first[rule.strategy_index(learned_eq[role])]) == true_first[role])
@@ -111,6 +111,24 @@ def behaviour_accuracy(model: WorldModel, learned: Learned) -> dict[str, float]:
     out = {name: float(agree[n] / total[n]) for n, name in enumerate(model.agents)}
     out["joint"] = float(agree.sum() / total.sum())
     return out
+
+
+def _interaction_states(model: WorldModel) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """``(p, q)``: the first and the second patroller's poses of each interaction state
+    :func:`behaviour_accuracy` counts; both empty in a world without interactions (or
+    with fewer than two patrollers)."""
+    partners = model.interaction.partners.tocoo()
+    if len(model.agents) < 2 or not model.config.interaction.enabled:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return partners.row.astype(np.int64), partners.col.astype(np.int64)
+
+
+def accuracy_states(model: WorldModel) -> dict[str, int]:
+    """What :func:`behaviour_accuracy` counts per patroller: ``poses``, every pose of the
+    patroller (its policy's decisions, all that :func:`policy_agreement` counts over all
+    states), and ``interaction_states``, the pairs of poses that trigger an interaction
+    (the first action of the equilibrium's macro; 0 in a world without interactions)."""
+    return {"poses": int(model.patroller.n_poses), "interaction_states": len(_interaction_states(model)[0])}
 
 
 def equilibrium_identification(model: WorldModel, learned: Learned) -> tuple[bool, float] | None:
