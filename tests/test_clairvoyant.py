@@ -21,7 +21,7 @@ from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn import plots
 from mirl_learn.errors import UsageError
 from mirl_learn.experiments.results import BOUND_COLUMNS, bound_values, result_columns
-from mirl_learn.subject.clairvoyant import EpisodeFuture, realised_future, undetected_route
+from mirl_learn.subject.clairvoyant import EpisodeFuture, realised_future, route_after_waiting, undetected_route
 from mirl_learn.subject.methods import Clairvoyant, get_method
 from mirl_learn.subject.paths import shortest_path_policy
 from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
@@ -167,9 +167,10 @@ def test_executed_follows_the_subjects_sampling_rule(tiny: WorldModel) -> None:
 # --- the search is exact -------------------------------------------------------------------------
 
 
-def _brute_force_arrival(model: WorldModel, seed: int) -> int | None:
+def _brute_force_arrival(model: WorldModel, seed: int, wait: int = 0) -> int | None:
     """The fewest steps in which some action sequence of L reaches a goal undetected, each
-    sequence replayed from the seed through the real world (None: no sequence does).
+    sequence replayed from the seed through the real world (None: no sequence does); with
+    ``wait``, only sequences that STOP for their first ``wait`` steps.
 
     Sequences are tried by length; a sequence whose episode ended (detection or goal: the
     world's outcome rule, detection first) is not extended."""
@@ -185,8 +186,9 @@ def _brute_force_arrival(model: WorldModel, seed: int) -> int | None:
                 return "goal"
         return None
 
-    frontier: list[tuple[int, ...]] = [()]
-    for length in range(1, model.config.max_steps + 1):
+    prefix = (int(Action.STOP),) * wait
+    frontier: list[tuple[int, ...]] = [prefix] if outcome(prefix) is None else []
+    for length in range(wait + 1, model.config.max_steps + 1):
         longer = []
         for seq in frontier:
             for a in range(5):
@@ -235,6 +237,29 @@ def test_the_search_from_a_later_time_and_pose(tiny: WorldModel) -> None:
             assert later.arrival == route.arrival
     with pytest.raises(ValueError, match="t0"):
         undetected_route(tiny, realised_future(tiny, 0), t0=TINY_STEPS + 1)
+
+
+def test_the_bound_after_waiting_agrees_with_brute_force_on_a_tiny_map(tiny: WorldModel) -> None:
+    """An L that holds still at S for its first ``wait`` steps (as every observing method
+    does) arrives no sooner than the search after waiting says, and can arrive then."""
+    later = 0
+    for seed in range(16):
+        future = realised_future(tiny, seed)
+        for wait in (0, 1, 2):
+            expected = _brute_force_arrival(tiny, seed, wait=wait)
+            route = route_after_waiting(tiny, future, wait)
+            assert (None if route is None else route.arrival) == expected, f"seed {seed}, wait {wait}"
+            if route is not None:
+                assert route.t0 == wait
+                actions = (int(Action.STOP),) * wait + route.actions
+                assert _follow(tiny, seed, actions) == ("goal", route.arrival)
+        first, waited = undetected_route(tiny, future), route_after_waiting(tiny, future, 2)
+        if first is not None and waited is not None:
+            later += waited.arrival > first.arrival
+    assert later >= 2  # the wait costs time in some episodes: the two bounds differ
+    assert route_after_waiting(tiny, realised_future(tiny, 0), TINY_STEPS + 1) is None
+    with pytest.raises(ValueError, match="wait"):
+        route_after_waiting(tiny, realised_future(tiny, 0), -1)
 
 
 # --- the method and the trial -------------------------------------------------------------------

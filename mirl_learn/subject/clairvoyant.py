@@ -34,7 +34,7 @@ import numpy.typing as npt
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel
 
-__all__ = ["EpisodeFuture", "Route", "realised_future", "undetected_route", "watched_poses"]
+__all__ = ["EpisodeFuture", "Route", "realised_future", "route_after_waiting", "undetected_route", "watched_poses"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,6 +143,22 @@ def undetected_route(model: WorldModel, future: EpisodeFuture, *, pose: int | No
         if hits.size:
             return _backtrack(nxt, executed, reach, t0, t + 1, int(hits[0]))
     return None
+
+
+def route_after_waiting(model: WorldModel, future: EpisodeFuture, wait: int) -> Route | None:
+    """The earliest-arriving undetected route of an L that first holds still at its start for
+    ``wait`` steps, as every observing method does (STOP never fails, so it is still at its
+    start pose at t = ``wait``): None if a patroller detects that pose at some t in
+    1..``wait`` (L would not survive the wait) or if no route from there reaches a goal
+    within the future's limit. ``wait`` 0 is :func:`undetected_route` from t = 0. Its
+    ``arrival`` is on the episode's clock, the wait included, as L's arrival is."""
+    if wait < 0:
+        raise ValueError(f"wait must be at least 0, got {wait}")
+    if wait > future.max_steps:
+        return None
+    if wait and watched_poses(model, future)[1 : wait + 1, model.subject_start].any():
+        return None
+    return undetected_route(model, future, t0=wait)
 
 
 def _backtrack(
