@@ -21,6 +21,7 @@ from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn import plots
 from mirl_learn.errors import UsageError
 from mirl_learn.experiments.results import BOUND_COLUMNS, bound_values, result_columns
+from mirl_learn.seeds import trial_seeds
 from mirl_learn.subject.clairvoyant import EpisodeFuture, realised_future, route_after_waiting, undetected_route
 from mirl_learn.subject.methods import Clairvoyant, get_method
 from mirl_learn.subject.paths import shortest_path_policy
@@ -289,6 +290,10 @@ def test_every_trial_records_the_bound() -> None:
     d = r.as_dict()
     assert d["bound"] is r.bound
     assert d["bound_steps"] == r.bound_steps
+    model = world_model(resolve_config("hallway"))
+    waited = route_after_waiting(model, realised_future(model, trial_seeds(3)[0]), 20)  # the observation: 20 steps
+    assert d["bound_steps_after_observation"] == (None if waited is None else waited.arrival)
+    assert r.bound_steps_after_observation == again.bound_steps_after_observation
     assert "bound_s" in d["timings"]
     row = bound_values(r)
     assert set(row) == set(BOUND_COLUMNS) <= set(result_columns(["patroller_0", "patroller_1"]))

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from PIL import Image
 
 from mirl_env.logs import read_episode_log
-from mirl_learn.cli import main
+from mirl_learn.cli import main, reports
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -168,12 +171,88 @@ def test_penetrate_runs_the_v2_world_by_default_and_reports_the_bound(
     code, stdout, err = run(capsys, *argv)
     assert code == 0, err
     assert "on hallway-v2" in stdout
-    assert "bound: " in stdout
+    assert "\n  bound" in stdout
     code, stdout, err = run(capsys, *argv, "--json")
     d = one_json(stdout)
     assert d["config"] == "hallway-v2"
     assert isinstance(d["bound"], bool)
-    assert ("clairvoyant arrives" in run(capsys, *argv)[1]) == d["bound"]
+    assert ("arrives undetected at t=" in run(capsys, *argv)[1]) == d["bound"]
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    """The first run's command, shortened to 30 steps of observation: its JSON and output directory."""
+    out = tmp_path_factory.mktemp("first-run")
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        code = main(["penetrate", "--observe-steps", "30", "--out", str(out), "--json"])
+    assert code == 0
+    return one_json(buffer.getvalue()), out
+
+
+def test_the_first_run_reports_its_new_fields(first_run: tuple[dict, Path]) -> None:
+    d, _ = first_run
+    assert d["method"] == "mirl-interaction"
+    assert d["true_equilibrium"] == ["stop", "sidestep"]
+    assert d["equilibrium_candidates"] == 5
+    assert d["accuracy_states"] == {"poses": 124, "interaction_states": 114}
+    features = ["moved", "turn_around@corridor", "turn_around@corners"]
+    for weights in (d["weights"], d["true_weights"]):
+        assert set(weights) == {"patroller_0", "patroller_1"}
+        for w in weights.values():
+            assert list(w)[:3] == features
+            assert sum(v * v for v in w.values()) == pytest.approx(1.0, abs=1e-3)  # unit norm (rounded to 4 places)
+    assert d["true_weights"]["patroller_0"]["moved"] == pytest.approx(1 / np.sqrt(1 + 1 + 1 + 0.75**2), abs=1e-4)
+    # the bound on L's clock: an L that waits out the observation cannot arrive before t = 30
+    # nor before the unrestricted bound, and L itself arrives no sooner than it
+    assert d["bound"]
+    after = d["bound_steps_after_observation"]
+    assert after >= max(30, d["bound_steps"])
+    if d["outcome"] == "goal":
+        assert d["steps"] >= after
+    assert {"bound_steps", "equilibrium", "equilibrium_correct", "lba", "agreement"} <= set(d)  # the old keys stay
+
+
+def test_the_first_runs_summary_says_what_it_means(first_run: tuple[dict, Path]) -> None:
+    d, _ = first_run
+    text = reports.penetrate(d, as_json=False)
+    assert "the clairvoyant arrives at t=" not in text  # the old wording, against L's steps on another clock
+    bound = next(line for line in text.splitlines() if line.strip().startswith("bound"))
+    assert "on the episode's clock, observation included" in bound
+    assert (
+        f"waiting out the same 30 observation steps, arrives undetected at t={d['bound_steps_after_observation']}"
+        in bound
+    )
+    assert f"(at t={d['bound_steps']} leaving at once)" in bound
+    assert f"L arrived at t={d['steps']}" in bound
+    learned, true = "/".join(d["equilibrium"]), "/".join(d["true_equilibrium"])
+    assert f"equilibrium: learned {learned}, true {true} (" in text
+    assert "policy agreement is that share over the 124 poses alone" in text
+    assert "124 poses and 114 interaction states where the learned model picks the true action" in text
+    assert "scaled to unit Euclidean norm" in text
+    assert "only up to a positive scale" in text
+    rows = {line.split()[0]: line.split()[1:] for line in text.splitlines() if line.startswith("    ") and "@" in line}
+    row = rows["turn_around@corridor"]  # learned and true, per patroller
+    assert row == [
+        f"{d['weights']['patroller_0']['turn_around@corridor']:+.3f}",
+        f"{d['true_weights']['patroller_0']['turn_around@corridor']:+.3f}",
+        f"{d['weights']['patroller_1']['turn_around@corridor']:+.3f}",
+        f"{d['true_weights']['patroller_1']['turn_around@corridor']:+.3f}",
+    ]
+
+
+def test_the_first_runs_gif_skips_the_wait_and_is_annotated(first_run: tuple[dict, Path]) -> None:
+    d, out = first_run
+    with Image.open(out / "episode.gif") as gif:
+        n, (w, h) = gif.n_frames, gif.size
+        gif.seek(0)
+        first = np.asarray(gif.convert("RGB"))
+        gif.seek(n - 1)
+        last = np.asarray(gif.convert("RGB"))
+    assert n < d["steps"] + 1  # frames of the wait were skipped
+    assert h > 17 * 16 * 2  # the 9 x 17 map at twice its size, the counter above it
+    assert w > 9 * 16 * 2 + 200  # and the legend beside it
+    assert not np.array_equal(first[:40], last[:40])  # the counter changed
 
 
 @pytest.mark.parametrize(

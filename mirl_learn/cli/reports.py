@@ -6,6 +6,7 @@ Every function returns the text; the commands only print it.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -54,21 +55,18 @@ def penetrate(d: dict[str, Any], *, as_json: bool) -> str:
     ]
     went = f"left S at t={d['go_time']}" if d["go_time"] is not None else "never found a safe start"
     lines.append(f"  outcome: {d['outcome'].upper()} after {d['steps']} steps; L {went} ({d['rounds']} fit(s))")
-    if d["bound"]:
-        lines.append(
-            f"  bound: this episode admits an undetected route (the clairvoyant arrives at t={d['bound_steps']})"
-        )
-    else:
-        lines.append("  bound: no undetected route exists in this episode (not even the clairvoyant reaches the goal)")
+    lines.append(_bound(d))
     if d["lba"] is not None:
         per = ", ".join(f"{k} {v:.1%}" for k, v in d["lba"].items() if k != "joint")
-        lines.append(
-            f"  learned behaviour accuracy: joint {d['lba']['joint']:.1%} ({per}); equilibrium {d['equilibrium']}"
-        )
+        lines.append(f"  learned behaviour accuracy: joint {d['lba']['joint']:.1%} ({per})")
     if d.get("agreement"):
         per = ", ".join(f"{k} {v:.1%}" for k, v in d["agreement"].items())
-        named = {True: "the true one", False: "not the true one", None: "none modelled"}[d.get("equilibrium_correct")]
-        lines.append(f"  policy agreement over poses: {per}; most weighted equilibrium: {named}")
+        lines.append(f"  policy agreement over poses: {per}")
+    if d.get("accuracy_states"):
+        lines.append(_accuracy_note(d["accuracy_states"]))
+    lines.append(_equilibrium(d))
+    if d.get("weights"):
+        lines += _weights(d["weights"], d["true_weights"])
     if d["prediction"]:
         ahead = ", ".join(f"+{k}: {d['prediction'][k]:.2f}" for k in (1, 5, 10, 20) if k < len(d["prediction"]))
         lines.append(f"  predicted probability of the patrollers' true cells, by steps ahead: {ahead}")
@@ -81,6 +79,75 @@ def penetrate(d: dict[str, Any], *, as_json: bool) -> str:
     if d["gif"]:
         lines.append(f"  animation: {d['gif']}")
     return "\n".join(lines)
+
+
+def _bound(d: dict[str, Any]) -> str:
+    """The bound beside L's arrival, both as times t of the episode (t = 0 at its start,
+    the observation included)."""
+    if not d["bound"]:
+        return "  bound: no undetected route exists in this episode (not even the clairvoyant reaches the goal)"
+    wait, after = d["observe_steps"], d.get("bound_steps_after_observation")
+    if wait == 0:
+        best = f"the clairvoyant arrives undetected at t={d['bound_steps']}"
+    elif after is None:
+        best = (
+            f"the clairvoyant, waiting out the same {wait} observation steps, finds no undetected route "
+            f"(leaving at once, it arrives undetected at t={d['bound_steps']})"
+        )
+    else:
+        best = (
+            f"the clairvoyant, waiting out the same {wait} observation steps, arrives undetected at t={after} "
+            f"(at t={d['bound_steps']} leaving at once)"
+        )
+    ending = {"goal": "arrived", "detected": "was detected", "timeout": "ran out of time"}[d["outcome"]]
+    return f"  bound (on the episode's clock, observation included): {best}; L {ending} at t={d['steps']}"
+
+
+def _accuracy_note(states: dict[str, int]) -> str:
+    """One line on how the two accuracies differ (:mod:`mirl_learn.learners.metrics`)."""
+    poses, pairs = states["poses"], states["interaction_states"]
+    if not pairs:
+        return f"    (both count the same {poses} poses per patroller: this world has no interaction states)"
+    return (
+        f"    (they differ: behaviour accuracy, the paper's metric, is the share of a patroller's {poses} poses and "
+        f"{pairs} interaction states where the learned model picks the true action, the learned equilibrium's first "
+        f"action at an interaction state (a method without interactions: its policy's); policy agreement is that "
+        f"share over the {poses} poses alone)"
+    )
+
+
+def _equilibrium(d: dict[str, Any]) -> str:
+    true = d.get("true_equilibrium")
+    if true is None:
+        return "  equilibrium: this world has no interactions"
+    named = "/".join(true)
+    if d.get("equilibrium_correct") is None:
+        why = "reports no learned model" if d["lba"] is None else "models no interactions"
+        return f"  equilibrium: true {named}; {d['method']} {why}"
+    learned, n = "/".join(d["equilibrium"]), d["equilibrium_candidates"]
+    verdict = "right" if d["equilibrium_correct"] else "wrong"
+    return (
+        f"  equilibrium: learned {learned}, true {named} ({verdict}; the {n} candidates' weights have entropy "
+        f"{d['equilibrium_entropy']:.2f} nats, uniform ones {math.log(n):.2f})"
+    )
+
+
+def _weights(learned: dict[str, dict[str, float]], true: dict[str, dict[str, float]]) -> list[str]:
+    """A table of the learned beside the true reward weights, a row per feature."""
+    agents = list(learned)
+    features = list(next(iter(learned.values())))
+    width = max(len("feature"), *map(len, features))
+    head = "".join(f"  {a + ' learned':>20} {'true':>7}" for a in agents)
+    rows = [
+        f"    {f:<{width}}" + "".join(f"  {learned[a][f]:>+20.3f} {true[a][f]:>+7.3f}" for a in agents)
+        for f in features
+    ]
+    return [
+        "  reward weights, learned beside true (each patroller's vector scaled to unit Euclidean norm: "
+        "IRL identifies a reward only up to a positive scale):",
+        f"    {'feature':<{width}}{head}",
+        *rows,
+    ]
 
 
 def fit(out: dict[str, Any], equilibria: Sequence[tuple[str, str]], *, as_json: bool) -> str:

@@ -9,7 +9,9 @@ model the policy reports (none for a method that learned nothing) and how well i
 projection predicted the patrollers' true cells. Before the episode the trial replays its
 realised future (:func:`~mirl_learn.subject.clairvoyant.realised_future`), hands it to the method
 (``foresee``: only the ``clairvoyant`` bound reads it) and records whether the episode
-admits an undetected route at all (``bound``, ``bound_steps``).
+admits an undetected route at all (``bound``, ``bound_steps``) and, on the same clock as
+L's arrival, for an L that first waits out the observation
+(``bound_steps_after_observation``).
 """
 
 from __future__ import annotations
@@ -22,12 +24,17 @@ from typing import Any
 import numpy as np
 
 from mirl_env.config import EnvConfig
-from mirl_env.render import write_gif
+from mirl_env.render_gif import write_episode_gif
 from mirl_env.rollout import run_episode
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
-from mirl_learn.learners.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement
+from mirl_learn.learners.metrics import (
+    accuracy_states,
+    behaviour_accuracy,
+    equilibrium_identification,
+    policy_agreement,
+)
 from mirl_learn.seeds import trial_seeds
-from mirl_learn.subject.clairvoyant import realised_future, undetected_route
+from mirl_learn.subject.clairvoyant import realised_future, route_after_waiting, undetected_route
 from mirl_learn.subject.methods import get_method
 from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings
 
@@ -40,8 +47,20 @@ class TrialResult:
     What was learned, measured apart: ``agreement`` (per patroller, the share of its poses
     where the learned policy picks the true action), ``equilibrium_correct`` (the most
     weighted candidate is the true profile) and ``equilibrium_entropy`` (nats, of the
-    candidates' weights); None where the method learned no such thing. ``bound``: whether the episode admits an undetected route from L's start at t = 0 (what
-    the ``clairvoyant`` method achieves); ``bound_steps``: its earliest arrival time, else None."""
+    candidates' weights) and ``equilibrium_candidates`` (how many); None where the method
+    learned no such thing. ``true_equilibrium``: the world's profile (None without
+    interactions). ``weights`` / ``true_weights``: the learned / true reward weights per
+    patroller and feature, each patroller's vector scaled to unit Euclidean norm (IRL
+    identifies a reward only up to a positive scale); ``weights`` None for a method that
+    learned none. ``accuracy_states``: what ``lba`` counts per patroller
+    (:func:`~mirl_learn.learners.metrics.accuracy_states`). ``bound``: whether the episode
+    admits an undetected route from L's start at t = 0 (what the ``clairvoyant`` method
+    achieves); ``bound_steps``: its earliest arrival time, else None;
+    ``bound_steps_after_observation``: the earliest arrival of an undetected route that
+    leaves S no earlier than t = ``observe_steps``, L having waited there until then
+    (:func:`~mirl_learn.subject.clairvoyant.route_after_waiting`), else None. Every time is
+    on the episode's clock (t = 0 at its start, the observation included), as ``steps`` and
+    ``go_time`` are."""
 
     config: str
     agents: tuple[str, ...]
@@ -65,6 +84,12 @@ class TrialResult:
     bound: bool
     bound_steps: int | None
     notes: list[str] = field(default_factory=list)
+    bound_steps_after_observation: int | None = None
+    true_equilibrium: tuple[str, str] | None = None
+    equilibrium_candidates: int | None = None
+    weights: dict[str, dict[str, float]] | None = None
+    true_weights: dict[str, dict[str, float]] = field(default_factory=dict)
+    accuracy_states: dict[str, int] | None = None
     log: str | None = None
     gif: str | None = None
     ascii_frames: list[str] = field(default_factory=list, repr=False)
@@ -106,6 +131,12 @@ class TrialResult:
             "plan_value": self.plan_value,
             "bound": self.bound,
             "bound_steps": self.bound_steps,
+            "bound_steps_after_observation": self.bound_steps_after_observation,
+            "true_equilibrium": None if self.true_equilibrium is None else list(self.true_equilibrium),
+            "equilibrium_candidates": self.equilibrium_candidates,
+            "weights": self.weights,
+            "true_weights": self.true_weights,
+            "accuracy_states": self.accuracy_states,
             "timings": {k: round(v, 4) for k, v in self.timings.items()},
             "notes": self.notes,
             "log": self.log,
@@ -148,14 +179,17 @@ def run_trial(
     t_bound = time.perf_counter()
     future = realised_future(model, episode_seed)
     bound = undetected_route(model, future)
+    after_observation = route_after_waiting(model, future, observe_steps)
     bound_s = time.perf_counter() - t_bound
     policy.foresee(future)
     driver = SubjectDriver(model, policy, rng=rng, settings=settings)
     truth: list[list[int]] = []
+    subject_poses: list[int] = []  # L's pose at each frame
 
     def observer(world: PatrolWorld) -> None:
         while len(truth) <= world.t:
             truth.append(list(world.patrollers))
+        subject_poses.append(world.subject)
 
     t0 = time.perf_counter()
     summary = run_episode(
@@ -170,10 +204,28 @@ def run_trial(
         observer=observer,
     )
     total = time.perf_counter() - t0
-    gif = str(write_gif(summary.frames, gif_path, fps=fps)) if gif_path is not None else None
+    gif = None
+    if gif_path is not None:
+        go = driver.go_time
+        phases = [
+            "going" if go is not None and t >= go else "observing" if t < observe_steps else "waiting"
+            for t in range(len(summary.frames))
+        ]
+        caption = _caption(cfg, policy.name, seed, summary.outcome, summary.steps, observe_steps, go)
+        gif = write_episode_gif(
+            summary.frames,
+            gif_path,
+            subject_poses=subject_poses,
+            phases=phases,
+            outcome=summary.outcome,
+            agents=model.agents,
+            caption=caption,
+            fps=fps,
+        ).path
     report = policy.report()
     learned = report.learned
     identified = None if learned is None else equilibrium_identification(model, learned)
+    interactions = len(model.agents) >= 2 and cfg.interaction.enabled
     return TrialResult(
         config=cfg.name,
         agents=model.agents,
@@ -199,8 +251,14 @@ def run_trial(
         bound=bound is not None,
         bound_steps=None if bound is None else bound.arrival,
         notes=list(report.notes),
+        bound_steps_after_observation=None if after_observation is None else after_observation.arrival,
+        true_equilibrium=cfg.interaction.equilibrium if interactions else None,
+        equilibrium_candidates=None if identified is None or learned is None else len(learned.equilibria),
+        weights=None if learned is None or learned.weights is None else _unit_weights(model, learned.weights),
+        true_weights=_unit_weights(model, model.true_weights),
+        accuracy_states=None if learned is None else accuracy_states(model),
         log=None if summary.log_path is None else str(summary.log_path),
-        gif=gif,
+        gif=None if gif is None else str(gif),
         ascii_frames=summary.ascii_frames,
     )
 
@@ -214,3 +272,28 @@ def _prediction(model: WorldModel, report: Report, truth: list[list[int]]) -> li
     K = min(len(true_cells), report.projection.shape[0])
     probs = report.projection[np.arange(K)[:, None], np.arange(true_cells.shape[1])[None, :], true_cells[:K]]
     return [round(float(v), 4) for v in probs.mean(axis=1)]
+
+
+def _unit_weights(model: WorldModel, weights: np.ndarray) -> dict[str, dict[str, float]]:
+    """``{patroller: {feature: weight}}`` of ``weights[n, k]``, each row scaled to unit
+    Euclidean norm (a zero row stays zero), rounded to 4 places."""
+    W = np.asarray(weights, dtype=np.float64)
+    norms = np.linalg.norm(W, axis=1, keepdims=True)
+    W = np.divide(W, norms, out=np.zeros_like(W), where=norms > 0)
+    return {
+        a: {k: round(float(v), 4) for k, v in zip(model.feature_names, W[n], strict=True)}
+        for n, a in enumerate(model.agents)
+    }
+
+
+def _caption(
+    cfg: EnvConfig, method: str, seed: int, outcome: str, steps: int, observe_steps: int, go_time: int | None
+) -> str:
+    """The GIF's caption: the config, the method and what happened."""
+    obs = cfg.sensing.observability
+    seen = "line of sight" if obs is None else f"observability {obs:.0%}"
+    went = "never left S" if go_time is None else f"left S at t={go_time}"
+    return (
+        f"{cfg.name} ({seen}), method {method}, seed {seed}.\n"
+        f"Outcome: {outcome.upper()} at t={steps}; L observed {observe_steps} steps and {went}."
+    )
