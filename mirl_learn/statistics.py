@@ -1,14 +1,31 @@
 """The statistics mirl reports beside every comparison, on scipy.stats: binomial intervals,
-the exact McNemar test of paired outcomes, and a summary of trial rows."""
+the exact McNemar test of paired outcomes, t intervals, paired t-tests (and the Wilcoxon
+signed-rank test beside them), and a summary of trial rows. Every interval and test in mirl
+comes from here."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
-__all__ = ["mcnemar_p", "summarise", "wilson"]
+__all__ = [
+    "Paired",
+    "mcnemar",
+    "mcnemar_p",
+    "paired",
+    "paired_t",
+    "summarise",
+    "t_interval",
+    "wilson",
+]
+
+K = TypeVar("K")
 
 
 def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -38,6 +55,85 @@ def mcnemar_p(only_a: int, only_b: int) -> float:
     from scipy import stats
 
     return float(stats.binomtest(only_a, n, 0.5).pvalue)
+
+
+def mcnemar(a: Mapping[K, int | bool], b: Mapping[K, int | bool]) -> dict[str, int | float]:
+    """The exact McNemar test of two methods' outcomes (``a[key]``, ``b[key]``: success) on
+    the keys both have: ``n`` pairs, ``b`` won by a alone, ``c`` by b alone, and ``p``."""
+    common = [k for k in a if k in b]
+    only_a = sum(1 for k in common if a[k] and not b[k])
+    only_b = sum(1 for k in common if b[k] and not a[k])
+    return {"n": len(common), "b": only_a, "c": only_b, "p": mcnemar_p(only_a, only_b)}
+
+
+def t_interval(x: npt.ArrayLike, confidence: float = 0.95) -> tuple[float, float, float]:
+    """The mean of ``x`` (NaNs left out) and its t interval (Student's t with n - 1 degrees of
+    freedom); NaN bounds for fewer than two values, all NaN for none."""
+    from scipy import stats
+
+    a = np.asarray(x, dtype=np.float64)
+    a = a[~np.isnan(a)]
+    if not len(a):
+        return math.nan, math.nan, math.nan
+    m = float(a.mean())
+    if len(a) < 2:
+        return m, math.nan, math.nan
+    half = float(stats.t.ppf(0.5 + confidence / 2, len(a) - 1) * a.std(ddof=1) / math.sqrt(len(a)))
+    return m, m - half, m + half
+
+
+def paired_t(x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[float, float]:
+    """The paired two-sided t-test of ``x`` against ``y`` (pairs in order): ``(t, p)``."""
+    from scipy import stats
+
+    res = stats.ttest_rel(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    return float(res.statistic), float(res.pvalue)
+
+
+@dataclass(frozen=True)
+class Paired:
+    """A paired comparison of a against b (:func:`paired`)."""
+
+    n: int  # pairs
+    mean_diff: float  # mean of a - b
+    t: float
+    p_t: float  # paired t-test
+    p_wilcoxon: float  # Wilcoxon signed-rank test
+    worse: int  # pairs where a < b
+    ties: int
+    better: int  # pairs where a > b
+
+
+def paired(a: Mapping[Any, float], b: Mapping[Any, float]) -> Paired:
+    """Paired comparison of ``a`` against ``b`` on the keys both have (NaNs left out): mean
+    of a - b (keys in sorted order), paired t-test, Wilcoxon signed-rank test, and how often a is worse, tied or
+    better (by more than 1e-12). With no difference at all both p are 1; with fewer than two
+    pairs, or a constant non-zero difference, the t-test's are NaN."""
+    from scipy import stats
+
+    common = sorted(k for k in a if k in b and not (math.isnan(a[k]) or math.isnan(b[k])))
+    x = np.array([a[k] for k in common], dtype=np.float64)
+    y = np.array([b[k] for k in common], dtype=np.float64)
+    d = x - y
+    n = len(d)
+    worse, better = int((d < -1e-12).sum()), int((d > 1e-12).sum())
+    ties = n - worse - better
+    t = p_t = p_w = math.nan
+    if n >= 2:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if d.std() > 0:
+                t, p_t = paired_t(x, y)
+            elif (d == 0).all():
+                t, p_t = 0.0, 1.0
+            if (np.abs(d) > 1e-12).any():
+                try:
+                    p_w = float(stats.wilcoxon(x, y).pvalue)
+                except ValueError:
+                    p_w = math.nan
+            else:
+                p_w = 1.0
+    return Paired(n, float(d.mean()) if n else math.nan, t, p_t, p_w, worse, ties, better)
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -48,7 +48,6 @@ import importlib.metadata
 import importlib.util
 import json
 import signal
-import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -62,6 +61,7 @@ from mirl_env.files import atomic_open
 from mirl_env.maps import MapError, load_map
 from mirl_env.world import resolve_config
 from mirl_learn.errors import SpecError, UsageError
+from mirl_learn.experiments.provenance import git_commit
 from mirl_learn.experiments.results import (
     import_results,
     parse_results_csv,
@@ -109,29 +109,13 @@ __all__ = [
 # -- a sweep's identity ---------------------------------------------------------------------------------------
 
 
-def _git_commit() -> str | None:
-    """The commit of the checkout mirl runs from, if it runs from one (and git is there)."""
-    import mirl_learn
-
-    root = Path(mirl_learn.__file__).resolve().parents[1]  # the checkout holding the package
-    if not (root / ".git").exists():
-        return None
-    try:
-        proc = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return proc.stdout.strip() or None if proc.returncode == 0 else None
-
-
 def code_version() -> dict[str, str | None]:
     """mirl's version and, when it runs from a git checkout, the commit."""
     try:
         version = importlib.metadata.version("mirl")
     except importlib.metadata.PackageNotFoundError:
         version = "unknown"
-    return {"mirl": version, "commit": _git_commit()}
+    return {"mirl": version, "commit": git_commit()}
 
 
 def _config_identity(name: str) -> dict[str, str]:
