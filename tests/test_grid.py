@@ -1,30 +1,31 @@
-"""scripts/learner_grid.py: the grid of learners on paired observations (a tiny grid)."""
+"""``mirl grid``: the grid of learners on paired observations (a tiny grid; mirl_learn.experiments.grid)."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+import mirl_learn.experiments.grid as lg
+from mirl_learn.cli import main as mirl_main
+from mirl_learn.experiments.grid import fits
 from mirl_learn.learners.observations import watch_from_start
 from mirl_learn.subject.methods import available_methods
 
-_PATH = Path(__file__).resolve().parents[1] / "scripts" / "learner_grid.py"
-_spec = importlib.util.spec_from_file_location("learner_grid", _PATH)
-assert _spec is not None
-assert _spec.loader is not None
-lg: Any = importlib.util.module_from_spec(_spec)
-sys.modules["learner_grid"] = lg  # dataclasses and worker processes look the module up by name
-_spec.loader.exec_module(lg)
-
 TINY = ["--observability", "0.29", "--steps", "20", "--seeds", "2", "--first-seed", "2000000"]
 TINY += ["--dynamics", "given", "--max-evaluations", "8", "--particles", "64", "--quiet"]
+
+
+def main(argv: list[str]) -> int:
+    """``mirl grid ARGV``'s exit code (argparse's usage errors included)."""
+    try:
+        return mirl_main(["grid", *argv])
+    except SystemExit as exc:
+        return int(exc.code or 0)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -35,7 +36,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
 @pytest.fixture(scope="module")
 def grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("grid")
-    assert lg.main(["run", *TINY, "--methods", "maxent", "mirl", "--out", str(out)]) == 0
+    assert main(["run", *TINY, "--methods", "maxent", "mirl", "--out", str(out)]) == 0
     return out
 
 
@@ -88,17 +89,17 @@ def test_rerun_resumes_and_fits_only_what_is_missing(
         (out / name).write_bytes((grid / name).read_bytes())
     before = (out / "grid.csv").read_bytes()
     calls: list[str] = []
-    real_fit = lg.fit
+    real_fit = fits.fit
 
     def counting(model: Any, method: str, obs: Any, options: dict[str, Any]) -> Any:
         calls.append(method)
         return real_fit(model, method, obs, options)
 
-    monkeypatch.setattr(lg, "fit", counting)
-    assert lg.main(["run", *TINY, "--methods", "maxent", "mirl", "--out", str(out)]) == 0
+    monkeypatch.setattr(fits, "fit", counting)
+    assert main(["run", *TINY, "--methods", "maxent", "mirl", "--out", str(out)]) == 0
     assert calls == []
     assert (out / "grid.csv").read_bytes() == before
-    assert lg.main(["run", *TINY, "--methods", "maxent", "mirl", "known-policy", "--out", str(out)]) == 0
+    assert main(["run", *TINY, "--methods", "maxent", "mirl", "known-policy", "--out", str(out)]) == 0
     assert calls == ["known-policy", "known-policy"]  # a method added later joins the same windows
     rows = _rows(out)
     assert len(rows) == 6
@@ -112,7 +113,7 @@ def test_rerun_resumes_and_fits_only_what_is_missing(
 
 
 def test_jobs_do_not_change_the_rows(grid: Path, tmp_path: Path) -> None:
-    assert lg.main(["run", *TINY, "--methods", "maxent", "--jobs", "2", "--out", str(tmp_path)]) == 0
+    assert main(["run", *TINY, "--methods", "maxent", "--jobs", "2", "--out", str(tmp_path)]) == 0
     timing = {"fit_s", "estimate_s", "total_s"}
     strip = [{k: v for k, v in r.items() if k not in timing} for r in _rows(tmp_path)]
     ref = [{k: v for k, v in r.items() if k not in timing} for r in _rows(grid) if r["method"] == "maxent"]
@@ -123,7 +124,7 @@ def test_summary_has_the_tables_and_paired_tests(
     grid: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     md = tmp_path / "summary.md"
-    assert lg.main(["summary", str(grid), "--markdown", str(md)]) == 0
+    assert main(["summary", str(grid), "--markdown", str(md)]) == 0
     text = capsys.readouterr().out
     assert text.strip() == md.read_text().strip()
     assert "## observability 0.29, 20 steps observed (2 windows)" in text
@@ -142,7 +143,7 @@ def test_summary_of_the_aims_with_mirl_em(grid: Path, tmp_path: Path, capsys: py
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows + extra)
-    assert lg.main(["summary", str(tmp_path / "grid.csv")]) == 0
+    assert main(["summary", str(tmp_path / "grid.csv")]) == 0
     text = capsys.readouterr().out
     assert "| mirl-em vs mirl-interaction | agreement_mean | given | 2 | +0.0000 |" in text
     assert "| mirl-em vs mirl-interaction | pred_10 | given | 2 |" in text
@@ -158,11 +159,11 @@ def test_options_reach_the_fits(tmp_path: Path) -> None:
         "mirl": {"samples": 4, "seed": 2},
     }
     out = tmp_path / "g"
-    assert lg.main(["run", *TINY, "--methods", "mirl", "--option", "mirl:search=paper", "--out", str(out)]) == 0
+    assert main(["run", *TINY, "--methods", "mirl", "--option", "mirl:search=paper", "--out", str(out)]) == 0
     meta = json.loads((out / "grid.json").read_text())
     assert "mirl:search=paper" in json.dumps(meta)
     default = tmp_path / "d"
-    assert lg.main(["run", *TINY, "--methods", "mirl", "--out", str(default)]) == 0
+    assert main(["run", *TINY, "--methods", "mirl", "--out", str(default)]) == 0
     a, b = _rows(out), _rows(default)
     assert [r["evaluations"] for r in a] != [r["evaluations"] for r in b]
 
@@ -177,7 +178,7 @@ def test_default_methods_drop_the_unregistered() -> None:
 def test_another_config_is_refused(grid: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     meta = json.loads((grid / "grid.json").read_text())
     (tmp_path / "grid.json").write_text(json.dumps({**meta, "config": "office-v1"}))
-    assert lg.main(["run", *TINY, "--methods", "maxent", "--out", str(tmp_path)]) == 2
+    assert main(["run", *TINY, "--methods", "maxent", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "holds a grid of config 'office-v1'" in err
     assert not (tmp_path / "grid.csv").exists()
@@ -188,8 +189,14 @@ def test_another_config_is_refused(grid: Path, tmp_path: Path, capsys: pytest.Ca
     [
         (["run", "--observability", "1.5", "--out", "X"], "observability must be in [0, 1]"),
         (["run", "--observability", "-0.1", "--out", "X"], "observability must be in [0, 1]"),
-        (["run", "--steps", "0", "--out", "X"], "steps must be positive"),
-        (["run", "--steps", "many", "--out", "X"], "invalid int value"),
+        (["run", "--steps", "0", "--out", "X"], "expected a whole number >= 1, got 0"),
+        (["run", "--steps", "many", "--out", "X"], "expected a whole number >= 1, got 'many'"),
+        (["run", "--seeds", "0", "--out", "X"], "expected a whole number >= 1, got 0"),
+        (["run", "--jobs", "0", "--out", "X"], "expected a whole number >= 1, got 0"),
+        (["run", "--first-seed", "-1", "--out", "X"], "expected a whole number >= 0, got -1"),
+        (["run", "--dynamics", "learned", "--out", "X"], "invalid choice: 'learned'"),
+        (["run", "--methods", "maxent"], "the following arguments are required: --out"),
+        (["compare", "A"], "the following arguments are required: after"),
         (["run", "--methods", "no-such-learner", "--out", "X"], "unknown method(s) 'no-such-learner'"),
         (["run", "--methods", "random", "--out", "X"], "learns no model"),
         (["run", "--config", "no-such-config", "--methods", "maxent", "--out", "X"], "config 'no-such-config'"),
@@ -206,9 +213,9 @@ def test_bad_arguments_exit_with_one_line(
 ) -> None:
     (tmp_path / "BAD").write_text("a,b\n1,2\n")
     argv = [str(tmp_path / a) if a in ("X", "MISSING", "BAD") else a for a in argv]
-    assert lg.main(argv) == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("learner_grid: error: ")
+    assert err[-1].startswith(f"mirl grid {argv[0]}: error: ")
     assert message in err[-1]
     assert not any("Traceback" in line for line in err)
     assert not (tmp_path / "X").exists()
@@ -220,7 +227,7 @@ def test_compare_pairs_two_grids_of_the_same_windows(
     """A method fitted into two grids of the same windows: one row per cell and method, with
     both means and the paired p; methods the grids do not share are an error."""
     other = tmp_path / "again"
-    assert lg.main(["run", *TINY, "--methods", "mirl", "--out", str(other)]) == 0
+    assert main(["run", *TINY, "--methods", "mirl", "--out", str(other)]) == 0
     rows = _rows(other)
     # rewrite the second grid's agreement so that the expected means are known
     for r in rows:
@@ -231,10 +238,10 @@ def test_compare_pairs_two_grids_of_the_same_windows(
         w.writerows(rows)
     before = np.mean([float(r["agreement_mean"]) for r in _rows(grid) if r["method"] == "mirl"])
     md = tmp_path / "compare.md"
-    assert lg.main(["compare", str(grid), str(other), "--methods", "mirl", "--markdown", str(md)]) == 0
+    assert main(["compare", str(grid), str(other), "--methods", "mirl", "--markdown", str(md)]) == 0
     text = capsys.readouterr().out
     assert text.strip() == md.read_text().strip()
     (line,) = [x for x in text.splitlines() if x.startswith("| 0.29 | 20 | given | mirl |")]
     assert f"| 2 | {before:.3f} -> 0.500 (" in line
-    assert lg.main(["compare", str(grid), str(other), "--methods", "mirl-em"]) == 2
+    assert main(["compare", str(grid), str(other), "--methods", "mirl-em"]) == 2
     assert "share no cell" in capsys.readouterr().err

@@ -4,11 +4,8 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 from typing import Any
 
-from mirl_env.files import MAX_DEPTH, json_too_deep
 from mirl_learn.cli.commands import (
     cmd_demo,
     cmd_export_imitation,
@@ -21,6 +18,19 @@ from mirl_learn.cli.commands import (
     cmd_sweep_export,
     cmd_sweep_import,
 )
+from mirl_learn.cli.grid import add_compare_parser, add_grid_parser
+from mirl_learn.cli.rl_tools import add_rl_parser
+from mirl_learn.cli.types import (
+    MAX_WORKERS,
+    finite_nonneg,
+    finite_positive,
+    json_object,
+    nonneg_int,
+    observability,
+    positive_int,
+    probability,
+    workers,
+)
 from mirl_learn.subject.policy import DYNAMICS, PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
@@ -30,97 +40,6 @@ CONFIG_RULE = (
     "A word without / and without .yaml or .yml is always a shipped config (write ./NAME for a file NAME in "
     "the working directory); anything else is a path. A config's map paths are relative to its own file."
 )
-
-
-def _unit_interval(text: str, what: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"{what} must be in [0, 1], got {v}")
-    return v
-
-
-def _observability(text: str) -> float:
-    return _unit_interval(text, "observability")
-
-
-def _probability(text: str) -> float:
-    return _unit_interval(text, "a probability")
-
-
-def _nonneg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {v}")
-    return v
-
-
-def _positive(text: str) -> int:
-    v = _nonneg(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
-    return v
-
-
-#: The most worker processes a sweep starts.
-MAX_WORKERS = 256
-
-
-def _workers(text: str) -> int:
-    v = _positive(text)
-    if v > MAX_WORKERS:
-        raise argparse.ArgumentTypeError(f"at most {MAX_WORKERS} workers, got {v}")
-    return v
-
-
-def _shaping(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {v}")
-    return v
-
-
-def _fps(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {v}")
-    return v
-
-
-def _no_constant(name: str) -> float:
-    raise ValueError(f"{name} is not allowed")
-
-
-def _finite(text: str) -> float:
-    v = float(text)
-    if not math.isfinite(v):
-        raise ValueError(f"{text} overflows a float")
-    return v
-
-
-def _json_object(text: str) -> dict:
-    if len(text) > 100_000:
-        raise argparse.ArgumentTypeError(f"expected a JSON object of at most 100000 characters, got {len(text)}")
-    if json_too_deep(text):
-        raise argparse.ArgumentTypeError(f"expected a JSON object nested at most {MAX_DEPTH} levels deep")
-    try:
-        v = json.loads(text, parse_constant=_no_constant, parse_float=_finite)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({exc})") from None
-    if not isinstance(v, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"ent_coef\": 0.01}}', got {text!r}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -133,18 +52,20 @@ def build_parser() -> argparse.ArgumentParser:
             default="hallway-v2",
             help=f"a shipped config name or a YAML path (default: hallway-v2, the v2 world; hallway-v1 is v1, hallway v0). {CONFIG_RULE}",
         )
-        p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
-        p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")
+        p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
+        p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (default 0)")
 
     from mirl_learn.subject.methods import available_methods
 
     p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
     world_args(p)
     p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
-    p.add_argument("--observe-steps", type=_nonneg, default=200, help="steps L watches before deciding (default 200)")
+    p.add_argument(
+        "--observe-steps", type=nonneg_int, default=200, help="steps L watches before deciding (default 200)"
+    )
     p.add_argument(
         "--max-steps",
-        type=_positive,
+        type=positive_int,
         default=None,
         help="episode limit, observation included (default: the config's max_steps)",
     )
@@ -161,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--threshold",
-        type=_probability,
+        type=probability,
         default=SubjectSettings.threshold,
         help=f"react: leave S when the forecast P(success) reaches this (default {SubjectSettings.threshold})",
     )
@@ -174,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--deadline",
-        type=_nonneg,
+        type=nonneg_int,
         default=SubjectSettings.deadline,
         help="react: the threshold falls to 0 over the last N steps in which a route still fits "
         f"(default {SubjectSettings.deadline}; 0: never)",
@@ -190,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"config of the world (default: the one in the first log's header). {CONFIG_RULE}",
     )
     p.add_argument("--method", default="mirl-interaction", choices=["maxent", "mirl", "mirl-interaction", "mirl-em"])
-    p.add_argument("--steps", type=_nonneg, default=None, help="use only the first N >= 1 steps of each log")
+    p.add_argument("--steps", type=nonneg_int, default=None, help="use only the first N >= 1 steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fit)
 
@@ -207,11 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", help="a sweep spec (YAML), e.g. configs/sweeps/paper-hallway.yaml")
     p.add_argument("--out", required=True, help="results directory; rerun the same command to resume")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="process pool (default) or Ray")
-    p.add_argument("--workers", type=_workers, default=1, help=f"parallel trials (default 1, at most {MAX_WORKERS})")
+    p.add_argument("--workers", type=workers, default=1, help=f"parallel trials (default 1, at most {MAX_WORKERS})")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     p.add_argument(
         "--runs-per-point",
-        type=_positive,
+        type=positive_int,
         default=None,
         help="run only the first N runs of each point (the same trials as the full sweep; rerun without it to extend)",
     )
@@ -268,25 +189,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--env", default="mirl/Penetrate-Hallway-v2", help="Gymnasium id (default mirl/Penetrate-Hallway-v2)"
     )
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="default ppo")
-    p.add_argument("--timesteps", type=_positive, default=100_000, help="env steps to train (default 100000)")
-    p.add_argument("--seed", type=_nonneg, default=0, help="seed of torch, numpy, the algorithm and the envs")
-    p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
+    p.add_argument("--timesteps", type=positive_int, default=100_000, help="env steps to train (default 100000)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of torch, numpy, the algorithm and the envs")
+    p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
     p.add_argument("--out", default=None, help="output directory (default runs/rl/ENV-ALGO-obsP-sSEED)")
-    p.add_argument("--n-envs", type=_positive, default=1, help="parallel envs (default 1)")
+    p.add_argument("--n-envs", type=positive_int, default=1, help="parallel envs (default 1)")
     p.add_argument(
         "--vec-env", choices=["dummy", "subproc"], default="dummy", help="in-process (default) or subprocesses"
     )
     p.add_argument(
-        "--shaping", type=_shaping, default=0.0, help="goal-distance potential shaping scale (default 0: none)"
+        "--shaping", type=finite_nonneg, default=0.0, help="goal-distance potential shaping scale (default 0: none)"
     )
     p.add_argument(
-        "--algo-kwargs", type=_json_object, default={}, help="algorithm options as JSON, e.g. '{\"ent_coef\": 0.01}'"
+        "--algo-kwargs", type=json_object, default={}, help="algorithm options as JSON, e.g. '{\"ent_coef\": 0.01}'"
     )
     p.add_argument(
-        "--env-kwargs", type=_json_object, default={}, help="more gym.make options as JSON (e.g. config overrides)"
+        "--env-kwargs", type=json_object, default={}, help="more gym.make options as JSON (e.g. config overrides)"
     )
-    p.add_argument("--eval-episodes", type=_nonneg, default=20, help="episodes of the closing evaluation (0: none)")
-    p.add_argument("--eval-seed", type=_nonneg, default=None, help="seed of the evaluation (default SEED + 1)")
+    p.add_argument("--eval-episodes", type=nonneg_int, default=20, help="episodes of the closing evaluation (0: none)")
+    p.add_argument("--eval-seed", type=nonneg_int, default=None, help="seed of the evaluation (default SEED + 1)")
     p.add_argument("--overwrite", action="store_true", help="replace a model already in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
@@ -295,18 +216,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="one episode: L observes, then walks the shortest path; writes a log and a GIF")
     world_args(p)
-    p.add_argument("--observe-steps", type=_nonneg, default=60, help="steps L waits at S first (default 60)")
+    p.add_argument("--observe-steps", type=nonneg_int, default=60, help="steps L waits at S first (default 60)")
     p.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
     p.add_argument("--ascii", action="store_true", help="print every frame as text")
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
-    p.add_argument("--fps", type=_fps, default=4.0, help="animation frames per second (default 4)")
+    p.add_argument("--fps", type=finite_positive, default=4.0, help="animation frames per second (default 4)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("record", help="record observation logs with L waiting at its vantage point")
     world_args(p)
-    p.add_argument("--episodes", type=_nonneg, default=1, help="number of episodes (default 1)")
-    p.add_argument("--steps", type=_nonneg, default=None, help="steps per episode (default: the config's max_steps)")
+    p.add_argument("--episodes", type=nonneg_int, default=1, help="number of episodes (default 1)")
+    p.add_argument("--steps", type=nonneg_int, default=None, help="steps per episode (default: the config's max_steps)")
     p.add_argument(
         "--out",
         required=True,
@@ -317,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_record)
 
+    add_rl_parser(sub)
+    add_compare_parser(sub)
+    add_grid_parser(sub)
     _export_parsers(sub)
     return parser
 
@@ -380,7 +304,7 @@ def _export_parsers(sub: Any) -> None:
         default="mirl/Penetrate-Hallway-v2",
         help="a Penetrate id, plain or module-qualified (default mirl/Penetrate-Hallway-v2)",
     )
-    p.add_argument("--episodes", type=_positive, default=10, help="episodes to collect (default 10)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="episodes to collect (default 10)")
     p.add_argument(
         "--policy",
         choices=minari_policies(),
@@ -388,11 +312,11 @@ def _export_parsers(sub: Any) -> None:
         help="L's policy: random (uniform random actions; default), shortest (the shortest path to a goal after "
         "--observe-steps), random-start (the method random) or one of the subject's methods",
     )
-    p.add_argument("--seed", type=_nonneg, default=0, help="root seed of the episodes (default 0)")
-    p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
-    p.add_argument("--max-steps", type=_positive, default=None, help="episode limit (default: the env's)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="root seed of the episodes (default 0)")
+    p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
+    p.add_argument("--max-steps", type=positive_int, default=None, help="episode limit (default: the env's)")
     p.add_argument(
-        "--observe-steps", type=_nonneg, default=0, help="steps L watches at S first (not random; default 0)"
+        "--observe-steps", type=nonneg_int, default=0, help="steps L watches at S first (not random; default 0)"
     )
     p.add_argument("--dataset-id", default=None, help="the dataset's id (default mirl/<env name>/<policy>-v0)")
     p.add_argument(

@@ -14,48 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from mirl_learn.bridges.rl.wrappers import CURRICULA, REWARDS
+from mirl_learn.cli.types import finite_nonneg, nonneg_int, positive_int, unit_interval
 
 __all__ = ["add_training_options", "add_watch_options", "train_rl_command", "watch_options"]
-
-
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {v}")
-    return v
-
-
-def _cost(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not (v >= 0 and v != float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {v}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {v}")
-    return v
-
-
-def _whole(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {v}")
-    return v
 
 
 def add_training_options(p: argparse.ArgumentParser) -> None:
@@ -67,9 +28,13 @@ def add_training_options(p: argparse.ArgumentParser) -> None:
         help="benchmark (default): 1 on reaching a goal, 0 for detection or timeout, what a trial scores; "
         "env: the env's own (+1 goal, -1 detected, 0 timeout)",
     )
-    p.add_argument("--step-cost", type=_cost, default=0.0, help="taken off every step of the benchmark reward (0)")
-    p.add_argument("--stack", type=_count, default=1, help="observations in the agent's input (default 1: none)")
-    p.add_argument("--stack-stride", type=_count, default=1, help="steps between stacked observations (default 1)")
+    p.add_argument(
+        "--step-cost", type=finite_nonneg, default=0.0, help="taken off every step of the benchmark reward (0)"
+    )
+    p.add_argument("--stack", type=positive_int, default=1, help="observations in the agent's input (default 1: none)")
+    p.add_argument(
+        "--stack-stride", type=positive_int, default=1, help="steps between stacked observations (default 1)"
+    )
     p.add_argument(
         "--curriculum",
         choices=CURRICULA,
@@ -77,20 +42,20 @@ def add_training_options(p: argparse.ArgumentParser) -> None:
         help="path: L walked toward the goal first, the agent taking over near it, then back to S (default none)",
     )
     p.add_argument(
-        "--curriculum-from-s", type=_fraction, default=None, help="share of episodes the agent plays from S (0.25)"
+        "--curriculum-from-s", type=unit_interval, default=None, help="share of episodes the agent plays from S (0.25)"
     )
     p.add_argument(
-        "--curriculum-ramp", type=_fraction, default=None, help="share of training until starts reach S (0.5)"
+        "--curriculum-ramp", type=unit_interval, default=None, help="share of training until starts reach S (0.5)"
     )
-    p.add_argument("--curriculum-near", type=_count, default=None, help="the farthest first start, steps to a goal (3)")
     p.add_argument(
-        "--curriculum-max-wait", type=_whole, default=None, help="longest wait at S before a walked start (200)"
+        "--curriculum-near", type=positive_int, default=None, help="the farthest first start, steps to a goal (3)"
     )
-    p.add_argument("--log-every", type=_count, default=None, help="steps between rows of training.csv")
     p.add_argument(
-        "--demonstrations", default=None, help="a demonstration .npz (scripts/train_rl.py demos) to clone first"
+        "--curriculum-max-wait", type=nonneg_int, default=None, help="longest wait at S before a walked start (200)"
     )
-    p.add_argument("--bc-epochs", type=_count, default=20, help="behaviour-cloning epochs (default 20)")
+    p.add_argument("--log-every", type=positive_int, default=None, help="steps between rows of training.csv")
+    p.add_argument("--demonstrations", default=None, help="a demonstration .npz (mirl rl demos) to clone first")
+    p.add_argument("--bc-epochs", type=positive_int, default=20, help="behaviour-cloning epochs (default 20)")
     add_watch_options(p)
 
 
@@ -102,13 +67,13 @@ def add_watch_options(p: argparse.ArgumentParser, *, pool: bool = True) -> None:
         default=None,
         help="the hybrid agent: append L's projected watch from LEARNER's model (e.g. mirl-em) to the input",
     )
-    p.add_argument("--watch-fit-at", type=_whole, default=None, help="the step the learner fits at (50)")
-    p.add_argument("--watch-horizon", type=_count, default=None, help="steps of the forecast (8)")
-    p.add_argument("--watch-depth", type=_whole, default=None, help="cells of the shortest path read ahead (8)")
-    p.add_argument("--watch-particles", type=_count, default=None, help="particles of L's filter (100)")
+    p.add_argument("--watch-fit-at", type=nonneg_int, default=None, help="the step the learner fits at (50)")
+    p.add_argument("--watch-horizon", type=positive_int, default=None, help="steps of the forecast (8)")
+    p.add_argument("--watch-depth", type=nonneg_int, default=None, help="cells of the shortest path read ahead (8)")
+    p.add_argument("--watch-particles", type=positive_int, default=None, help="particles of L's filter (100)")
     if pool:
-        p.add_argument("--watch-pool", type=_count, default=64, help="fits in the training pool (64)")
-        p.add_argument("--watch-pool-seed", type=_whole, default=900_000, help="the pool's first episode seed")
+        p.add_argument("--watch-pool", type=positive_int, default=64, help="fits in the training pool (64)")
+        p.add_argument("--watch-pool-seed", type=nonneg_int, default=900_000, help="the pool's first episode seed")
 
 
 def watch_options(args: argparse.Namespace) -> dict[str, Any] | None:
