@@ -20,7 +20,7 @@ import sys
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
-from mirl_learn.learners.metrics import wilson
+from mirl_learn.statistics import wilson
 from mirl_learn.subject.trial import run_trial
 
 

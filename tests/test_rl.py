@@ -450,8 +450,8 @@ def test_cli_train_rl_writes_model_env_json_and_logs(
     ("argv", "message"),
     [
         (["--algo", "a2c"], "invalid choice: 'a2c'"),
-        (["--timesteps", "-5"], "expected a number >= 0"),
-        (["--timesteps", "0"], "expected a number >= 1"),
+        (["--timesteps", "-5"], "expected a whole number >= 1, got -5"),
+        (["--timesteps", "0"], "expected a whole number >= 1, got 0"),
         (["--observability", "2"], "observability must be in [0, 1]"),
         (["--algo-kwargs", "[1]"], "expected a JSON object"),
         (["--shaping", "-1"], "expected a finite number >= 0"),
@@ -895,8 +895,8 @@ def test_demonstrations_round_trip_and_clone(sb3: None, tmp_path: Path) -> None:
         train_rl(V2, "dqn", 128, 0, 1.0, tmp_path / "x", progress=False, stack=2, demonstrations=path)
 
 
-def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path) -> None:
-    """``scripts/train_rl.py curve``: a training CSV (or a train-rl directory) to PNG and SVG,
+def test_rl_curve_draws_reference_lines_into_every_image(tmp_path: Path) -> None:
+    """``mirl rl curve``: a training CSV (or a train-rl directory) to PNG and SVG,
     with labelled reference lines; a malformed ``--line`` is a usage error, not a traceback."""
     import subprocess
 
@@ -904,12 +904,11 @@ def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path)
     header = "steps,seconds,steps_per_s,episodes,success,detected,timeout,from_s_episodes,from_s_success,from_s_detected,from_s_mean_steps,d_max"
     rows = [f"{k * 50000},{k},1000,10,0.5,0.3,0.2,5,{0.1 * k},0.4,100,{3 + k}" for k in range(1, 5)]
     csv_path.write_text("\n".join([header, *rows]) + "\n")
-    script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
+    mirl = [sys.executable, "-m", "mirl_learn.cli", "rl"]
     outs = [tmp_path / "c.png", tmp_path / "c.svg"]
     done = subprocess.run(
         [
-            sys.executable,
-            str(script),
+            *mirl,
             "curve",
             str(csv_path),
             "--out",
@@ -927,7 +926,7 @@ def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path)
     # four reference lines beside one curve: five lines, five colours of matplotlib's cycle
     lines = [f"line {k}={0.2 * k}" for k in range(1, 5)]
     done = subprocess.run(
-        [sys.executable, str(script), "curve", str(csv_path), "--out", str(outs[1])]
+        [*mirl, "curve", str(csv_path), "--out", str(outs[1])]
         + [a for line in lines for a in ("--line", line)],
         capture_output=True,
         text=True,
@@ -940,26 +939,27 @@ def test_the_curve_script_draws_reference_lines_into_every_image(tmp_path: Path)
     strokes = set(re.findall(r"stroke: (#[0-9a-f]{6})", outs[1].read_text()))
     assert len(strokes & cycle) == 5, strokes
     bad = subprocess.run(
-        [sys.executable, str(script), "curve", str(csv_path), "--out", str(outs[0]), "--line", "no-value"],
+        [*mirl, "curve", str(csv_path), "--out", str(outs[0]), "--line", "no-value"],
         capture_output=True,
         text=True,
     )
     assert bad.returncode == 2
-    assert "--line takes LABEL=VALUE" in bad.stderr
+    assert bad.stderr.strip().splitlines()[-1] == (
+        "mirl rl curve: error: argument --line: --line takes LABEL=VALUE, got 'no-value'"
+    )
 
 
 @pytest.mark.expensive
-def test_the_paired_script_tests_models_against_each_other(trained: dict[str, Path], tmp_path: Path) -> None:
-    """``train_rl.py paired --between-models``: every model against every baseline and, with
+def test_rl_paired_tests_models_against_each_other(trained: dict[str, Path], tmp_path: Path) -> None:
+    """``mirl rl paired --between-models``: every model against every baseline and, with
     the flag, against every other model, McNemar on the same seeds; the JSON is the printout's."""
     import subprocess
 
     from mirl_learn.bridges.rl import mcnemar
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
     out = tmp_path / "deep" / "paired.json"
     models = [str(trained["ppo"]), str(trained["dqn"])]
-    argv = [sys.executable, str(script), "paired", *models, "--first-seed", "7", "--episodes", "6"]
+    argv = [sys.executable, "-m", "mirl_learn.cli", "rl", "paired", *models, "--first-seed", "7", "--episodes", "6"]
     argv += ["--baselines", "shortest-path", "--observe-steps", "10", "--between-models", "--out", str(out)]
     done = subprocess.run(argv, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -564,19 +564,15 @@ def test_cli_runs_per_point_is_a_prefix_of_the_full_sweep(tmp_path):
     assert first <= {r["trial_id"] for r in rows}
 
 
-def test_paired_table_tests_the_pairs_it_is_asked_for() -> None:
-    """``scripts/paired_table.py --pair A B``: McNemar on the episodes both ran, counted from
-    the committed rows here; a name the tables do not hold is a usage error."""
+def test_compare_tests_the_pairs_it_is_asked_for(capsys: pytest.CaptureFixture[str]) -> None:
+    """``mirl compare --pair A B``: McNemar on the episodes both ran, counted from the
+    committed rows here; a name the tables do not hold is a usage error (one line, exit 2)."""
+    from mirl_learn.cli import main
+
     root = Path(__file__).resolve().parents[1]
     em, hyb = root / "docs/results/v2-hallway-em-low", root / "docs/results/v2-hallway-rl-hybrid-low"
-    script = root / "scripts/paired_table.py"
-    done = subprocess.run(
-        [sys.executable, str(script), str(em), f"{hyb}:hybrid", "--pair", "rl (hybrid)", "mirl-em", "--json"],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 0, done.stderr
-    (point,) = json.loads(done.stdout)
+    assert main(["compare", str(em), f"{hyb}:hybrid", "--pair", "rl (hybrid)", "mirl-em", "--json"]) == 0
+    (point,) = json.loads(capsys.readouterr().out)
     (test,) = [t for t in point["tests"] if (t["first"], t["second"]) == ("rl (hybrid)", "mirl-em")]
 
     def wins(path: Path) -> dict[str, int]:
@@ -589,11 +585,9 @@ def test_paired_table_tests_the_pairs_it_is_asked_for() -> None:
         sum(a[k] and not b[k] for k in a),
         sum(b[k] and not a[k] for k in a),
     )
-    bad = subprocess.run(
-        [sys.executable, str(script), str(em), "--pair", "rl (hybrid)", "mirl-em"], capture_output=True, text=True
-    )
-    assert bad.returncode == 2
-    assert "--pair names ['rl (hybrid)']" in bad.stderr
+    assert main(["compare", str(em), "--pair", "rl (hybrid)", "mirl-em"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert err.startswith("mirl compare: error: --pair names ['rl (hybrid)']")
 
 
 def test_the_code_version_names_the_checkouts_commit() -> None:

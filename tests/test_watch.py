@@ -332,15 +332,16 @@ def test_a_curriculum_walk_follows_the_filter_but_forecasts_only_the_agent_s_fir
     assert walked_any
 
 
-def test_the_demos_script_refuses_a_bad_watch_in_one_line(tmp_path: Path) -> None:
+def test_rl_demos_refuses_a_bad_watch_in_one_line(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "train_rl.py"
     for bad, message in (("nope", "unknown method 'nope'"), ("random", "learns no model of the patrollers")):
         argv = [
             sys.executable,
-            str(script),
+            "-m",
+            "mirl_learn.cli",
+            "rl",
             "demos",
             "--episodes",
             "1",
@@ -351,7 +352,7 @@ def test_the_demos_script_refuses_a_bad_watch_in_one_line(tmp_path: Path) -> Non
         ]
         done = subprocess.run(argv, capture_output=True, text=True)
         assert done.returncode == 2
-        assert done.stderr.startswith("train_rl.py demos: error:")
+        assert done.stderr.startswith("mirl rl demos: error:")
         assert message in done.stderr
         assert "Traceback" not in done.stderr
     assert not (tmp_path / "d.npz").exists()

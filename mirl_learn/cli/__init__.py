@@ -4,10 +4,13 @@
 an animated GIF; ``mirl fit`` learns from episode logs; ``mirl record`` writes observation
 logs with L waiting at its vantage point; ``mirl demo`` runs one episode in which L takes
 the shortest path; ``mirl sweep`` and ``mirl plot`` run a sweep spec and draw its figures;
-``mirl train-rl`` trains a stable-baselines3 baseline on L's gym env. Run
+``mirl train-rl`` trains a stable-baselines3 baseline on L's gym env and ``mirl rl``
+compares, evaluates, plots and feeds it; ``mirl compare`` tables sweeps' successes with
+paired tests; ``mirl grid`` fits the learners side by side on the same observations. Run
 ``mirl COMMAND --help`` for the options.
 
-:mod:`~mirl_learn.cli.parser` holds the options and their checks,
+:mod:`~mirl_learn.cli.parser` holds the options (their types: :mod:`~mirl_learn.cli.types`;
+``grid`` and ``compare``: :mod:`~mirl_learn.cli.grid`; ``rl``: :mod:`~mirl_learn.cli.rl_tools`),
 :mod:`~mirl_learn.cli.commands` the commands, :mod:`~mirl_learn.cli.reports` what they
 print. A mistake of the user's (:data:`USER_ERRORS`: a bad file, a bad value) is printed as
 one line with exit code 2, as is a RecursionError ("input nested too deep": the readers limit

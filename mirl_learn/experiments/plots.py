@@ -24,12 +24,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from mirl_env.files import atomic_open
 from mirl_learn.errors import MissingDependencyError, UsageError
 from mirl_learn.experiments.results import read_results
-from mirl_learn.statistics import wilson
+from mirl_learn.statistics import paired_t, wilson
 
 __all__ = ["draw_figures", "paired_accuracy_test", "wilson"]
 
@@ -66,13 +65,13 @@ def paired_accuracy_test(rows: Sequence[dict[str, str]], config: str) -> dict[st
         return None
     a = np.array([acc["mirl-interaction"][k] for k in keys])
     b = np.array([acc["mirl"][k] for k in keys])
-    t = stats.ttest_rel(a, b)
+    t, p = paired_t(a, b)
     return {
         "n": len(keys),
         "mean_interaction": float(a.mean()),
         "mean_mirl": float(b.mean()),
-        "t": float(t.statistic),
-        "p": float(t.pvalue),
+        "t": t,
+        "p": p,
     }
 
 

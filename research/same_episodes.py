@@ -1,6 +1,6 @@
 """Run a method on another config over the very episodes of a sweep, and compare (McNemar).
 
-    .venv/bin/python scripts/same_episodes.py runs/v2-misspecified-estimated --method known-policy \
+    .venv/bin/python research/same_episodes.py runs/v2-misspecified-estimated --method known-policy \
         --config hallway-v2 [--workers 2]
 
 A trial's episode is fixed by its seed and the world; two configs that differ only in what L
