@@ -17,10 +17,10 @@ import argparse
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from scipy import stats
-
 from mirl_env.world import resolve_config, world_model
+from mirl_learn.cli.types import workers
 from mirl_learn.experiments.results import read_results
+from mirl_learn.statistics import mcnemar_p
 from mirl_learn.subject.trial import run_trial
 
 
@@ -44,7 +44,7 @@ def main() -> int:
     parser.add_argument("sweep", help="a sweep's results directory")
     parser.add_argument("--method", required=True)
     parser.add_argument("--config", required=True, help="the config to run the episodes on")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=workers, default=2)
     args = parser.parse_args()
     rows = [r for r in read_results(args.sweep) if r["method"] == args.method and not r.get("error")]
     if not rows:
@@ -69,8 +69,7 @@ def main() -> int:
         here = dict(pool.map(_one, jobs))
     only_sweep = sum(swept[s] and not here[s] for s in swept)
     only_here = sum(here[s] and not swept[s] for s in swept)
-    n = only_sweep + only_here
-    p = 1.0 if n == 0 else float(stats.binomtest(only_sweep, n, 0.5).pvalue)
+    p = mcnemar_p(only_sweep, only_here)
     print(f"{args.method} on the {len(swept)} episodes of {args.sweep}:")
     print(f"  as swept ({', '.join(sorted(configs))}): {sum(swept.values())} successes")
     print(f"  on {args.config}: {sum(here.values())} successes")
