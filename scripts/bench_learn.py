@@ -15,10 +15,10 @@ it times, as the median of ``--repeats`` runs after one warm-up:
   ``--irl-max-states`` states).
 
 imitation (1.0.1) pins gymnasium 0.29, so it runs in a virtual environment of its own,
-``.venv-imitation/`` in the repository (ignored by git), which ``scripts/imitation_venv.py``
+``.venv-imitation/`` in the repository (ignored by git), which ``scripts/side_venv.py``
 creates on the first run (``python3 -m venv``, then ``pip install torch==2.13.0`` and
-``imitation==1.0.1``: a few minutes). There that script's runner reads each MDP from the
-.npz that ``TabularMDP.save_npz`` writes (arrays only, no pickle). ``--no-imitation`` skips it.
+``imitation==1.0.1``: a few minutes). There ``scripts/imitation_kernels.py`` reads each MDP
+from the .npz that ``TabularMDP.save_npz`` writes (arrays only, no pickle). ``--no-imitation`` skips it.
 
 How the comparison is kept fair:
 
@@ -60,7 +60,8 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from imitation_venv import VenvError, imitation_python, run_imitation
+from imitation_kernels import run_imitation
+from side_venv import VenvError, imitation_python
 
 import mirl_env
 from mirl_env.constants import GOAL, HALLWAY, N_HEADINGS, PATROLLER_CELLS, START, WALL

@@ -1,7 +1,7 @@
 """Load a ``mirl export imitation`` directory as imitation's trajectories, and run imitation's tabular MCE IRL.
 
 Run it with the python of the imitation environment (imitation 1.0.1 pins gymnasium 0.29, which cannot
-share mirl's venv; ``scripts/imitation_venv.py`` builds ``.venv-imitation/`` on first use)::
+share mirl's venv; ``python3 scripts/side_venv.py imitation`` builds ``.venv-imitation/`` on first use)::
 
     .venv/bin/mirl export imitation runs/logs --out runs/imitation
     .venv-imitation/bin/python scripts/imitation_load.py runs/imitation

@@ -1,32 +1,104 @@
-"""A virtual environment of its own for a tool that cannot share mirl's, built once on first use.
+"""The virtual environments of the tools that cannot share mirl's, built once on first use.
 
-imitation 1.0.1 pins gymnasium 0.29 (``scripts/imitation_venv.py``) and ``ray[rllib]`` 2.61 pins
-gymnasium 1.2.2 (``scripts/marl_venv.py``), while mirl's own environment has gymnasium 1.4. Each gets a
-directory at the repository's root (ignored by git) that :func:`ensure_venv` makes with ``python3 -m
-venv``, then ``pip install`` of each requirement group in order (``--find-links /opt/wheels`` when that
-directory exists, as in ``scripts/venv.sh``; pin ``torch==2.13.0`` in the first group, never a
-multi-GB CUDA build), then a check that the packages import. A stamp in the directory records what was
-installed: a change of the requirements rebuilds it, a change of only the ``extra`` stamp entries (e.g.
-the hash of ``pyproject.toml``) reruns only the last group. A lock file beside it makes two runs started
-at once build it once. Delete the directory to rebuild it.
+    python3 scripts/side_venv.py imitation   # builds .venv-imitation/ (a few minutes, about 1.7 GB), prints its python
+    python3 scripts/side_venv.py marl        # builds .venv-marl/ (1.5 minutes, 1.7 GB), prints its python
 
-Standard library only: the tools' own runners import this file under their own python.
+(any python 3 will do). Two environments, :data:`ENVIRONMENTS`, while mirl's own has gymnasium 1.4:
+
+* ``imitation``: imitation 1.0.1 pins gymnasium 0.29. ``.venv-imitation/`` gets ``torch==2.13.0``,
+  then ``imitation==1.0.1`` (with seals, stable-baselines3, gymnasium 0.29); mirl is not installed
+  there. ``scripts/imitation_load.py`` and ``scripts/imitation_kernels.py`` run under its python
+  (:func:`imitation_python`; ``scripts/bench_learn.py``, ``tests/make_imitation_fixture.py`` and
+  ``tests/test_export.py`` call it).
+* ``marl``: ``ray[rllib]`` 2.61 pins ``gymnasium==1.2.2`` exactly (its ``rllib`` extra; ``pip install
+  "ray[rllib]"`` in mirl's venv would downgrade gymnasium under every other package). ``.venv-marl/``
+  gets ``torch==2.13.0``, then ``pip install -e ".[marl]" "ray[rllib]==2.61.0" "gymnasium==1.2.2"
+  "supersuit==3.11.0"``: mirl from this checkout, editable, with the ``marl`` extra and without the dev
+  extras (its own bound, ``gymnasium>=1.0``, admits 1.2.2). ``scripts/train_marl.py rllib`` and
+  ``tests/test_marl.py`` run under its python (:func:`marl_python`); a change of ``pyproject.toml``
+  reruns only the last install.
+
+Each is a directory at the repository's root (ignored by git) that :func:`ensure_venv` makes with
+``python3 -m venv``, then ``pip install`` of each requirement group in order (``--find-links
+/opt/wheels`` when that directory exists, as in ``scripts/venv.sh``; ``torch==2.13.0`` pinned in the
+first group, never a multi-GB CUDA build), then a check that the packages import. A stamp in the
+directory records what was installed: a change of the requirements rebuilds it, a change of only the
+``extra`` stamp entries (the hash of ``pyproject.toml``) reruns only the last group. A lock file beside
+it makes two runs started at once build it once. Delete the directory to rebuild it.
+
+Standard library only: the tools' runners import this file under their own python.
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["WHEELS", "VenvError", "ensure_venv"]
+__all__ = ["ENVIRONMENTS", "WHEELS", "SideVenv", "VenvError", "ensure_venv", "imitation_python", "marl_python"]
 
 WHEELS = Path("/opt/wheels")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class SideVenv:
+    """One tool's environment: where it lives, what it installs, what it must import."""
+
+    venv: Path
+    requirements: tuple[tuple[str, ...], ...]  # pip install arguments, one group per command, in order
+    check: str  # python code the finished environment must run (its imports)
+    purpose: str  # for the progress line
+    extra: Callable[[], dict[str, str]] = dict  # more stamp entries (only the last group reruns on a change)
+
+    def python(self) -> Path:
+        """The python of this environment, created and installed on first use."""
+        return ensure_venv(self.venv, self.requirements, check=self.check, purpose=self.purpose, extra=self.extra())
+
+
+def _pyproject_hash() -> dict[str, str]:
+    return {"pyproject": hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()}
+
+
+#: The versions the RLlib example is tested with (the ``marl`` extra gives the ranges).
+MARL_PINS = ("ray[rllib]==2.61.0", "gymnasium==1.2.2", "supersuit==3.11.0")
+
+ENVIRONMENTS = {
+    "imitation": SideVenv(
+        venv=ROOT / ".venv-imitation",
+        requirements=(("torch==2.13.0",), ("imitation==1.0.1",)),
+        check="import imitation.algorithms.mce_irl, seals.base_envs",
+        purpose="the imitation library",
+    ),
+    "marl": SideVenv(
+        venv=ROOT / ".venv-marl",
+        requirements=(("torch==2.13.0",), ("-e", f"{ROOT}[marl]", *MARL_PINS)),
+        check=(
+            "import gymnasium, ray.rllib, supersuit, stable_baselines3, torch, mirl_env; "
+            "from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv; "
+            "assert gymnasium.__version__ == '1.2.2', gymnasium.__version__"
+        ),
+        purpose="RLlib",
+        extra=_pyproject_hash,
+    ),
+}
+
+
+def imitation_python() -> Path:
+    """The python of ``.venv-imitation/``, created and installed on first use."""
+    return ENVIRONMENTS["imitation"].python()
+
+
+def marl_python() -> Path:
+    """The python of ``.venv-marl/``, created and installed on first use."""
+    return ENVIRONMENTS["marl"].python()
 
 
 class VenvError(RuntimeError):
@@ -86,3 +158,23 @@ def _run(command: list[str], what: str) -> None:
     if out.returncode != 0:
         tail = "\n".join((out.stdout + out.stderr).strip().splitlines()[-5:])
         raise VenvError(f"{what} failed (exit {out.returncode}):\n{tail}")
+
+
+def main(argv: Sequence[str]) -> int:
+    names = "|".join(ENVIRONMENTS)
+    if len(argv) != 1 or argv[0] not in ENVIRONMENTS:
+        print(
+            f"usage: python3 scripts/side_venv.py {{{names}}}   (builds the environment, prints its python)",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        print(ENVIRONMENTS[argv[0]].python())
+    except VenvError as exc:
+        print(f"side_venv: {' '.join(str(exc).splitlines())}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

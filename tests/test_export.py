@@ -1,7 +1,7 @@
 """Bridges to imitation and Minari (mirl_learn.bridges.export, ``mirl export imitation | minari``).
 
 The imitation library pins gymnasium 0.29, so ``scripts/imitation_load.py`` runs under the python of its
-own environment (``scripts/imitation_venv.py`` builds ``.venv-imitation/`` on first use: that test runs
+own environment (``scripts/side_venv.py`` builds ``.venv-imitation/`` on first use: that test runs
 everywhere, CI included). Minari shares mirl's environment (``mirl[minari]``, in the dev extra).
 """
 
@@ -290,7 +290,7 @@ def test_cli_errors(logs, tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def imitation_load(*args: str) -> subprocess.CompletedProcess[str]:
     sys.path.insert(0, str(SCRIPTS))
     try:
-        from imitation_venv import imitation_python
+        from side_venv import imitation_python
     finally:
         sys.path.remove(str(SCRIPTS))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}

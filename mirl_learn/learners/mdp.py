@@ -149,7 +149,7 @@ class TabularMDP:
     def save_npz(self, path: str | Path) -> Path:
         """Write the MDP as .npz (keys T_data, T_indices, T_indptr, n_states, n_actions,
         reward, p0, horizon (-1: none), gamma (NaN: none)); plain arrays, readable with
-        numpy alone (``scripts/imitation_venv.py`` hands them to the imitation library)."""
+        numpy alone (``scripts/imitation_kernels.py`` hands them to the imitation library)."""
         path = Path(path)
         with atomic_open(path) as fh:
             np.savez(

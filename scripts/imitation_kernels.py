@@ -1,26 +1,18 @@
-"""The imitation library in a virtual environment of its own, and the runner that times its MCE IRL kernels there.
+"""Time the imitation library's MCE IRL kernels on a saved MDP; run by the imitation venv's python.
 
-imitation 1.0.1 pins gymnasium 0.29, which cannot sit in mirl's environment (gymnasium >= 1.0). So
-``scripts/bench_learn.py`` and ``scripts/make_imitation_fixture.py`` call :func:`imitation_python`, which
-creates ``.venv-imitation/`` at the repository's root (ignored by git) on first use, once::
+imitation 1.0.1 pins gymnasium 0.29, which cannot sit in mirl's environment, so this file runs under
+the python of ``.venv-imitation/`` (``python3 scripts/side_venv.py imitation`` builds it). It imports
+neither mirl nor pickle: it reads an MDP that ``TabularMDP.save_npz`` wrote (``T_data``, ``T_indices``,
+``T_indptr``: CSR ``T[s*A + a, s']``; ``reward[s]``; ``p0[s]``; ``horizon``; ``gamma``), builds the dense
+``T[s, a, s']`` that imitation needs, times ``mce_partition_fh`` (soft value iteration, ``pi[t, s, a]``)
+and ``mce_occupancy_measures`` (state visitation ``D[t, s]``), each as the median of ``--repeats`` runs
+after one warm-up, and prints one JSON object with the milliseconds::
 
-    python3 -m venv .venv-imitation
-    .venv-imitation/bin/python -m pip install torch==2.13.0      # first and pinned: never a multi-GB CUDA build
-    .venv-imitation/bin/python -m pip install imitation==1.0.1   # with seals, stable-baselines3, gymnasium 0.29
-
-(with ``--find-links /opt/wheels`` when that directory exists, as in ``scripts/venv.sh``; a few minutes and
-about 1.7 GB). Delete the directory to rebuild it; a change of :data:`REQUIREMENTS` rebuilds it by itself.
-``python3 scripts/imitation_venv.py --setup`` builds it (any python 3 will do) and prints its python.
-
-Run by that environment's python, this file is the runner. It imports neither mirl nor pickle: it reads an
-MDP that ``TabularMDP.save_npz`` wrote (``T_data``, ``T_indices``, ``T_indptr``: CSR ``T[s*A + a, s']``;
-``reward[s]``; ``p0[s]``; ``horizon``; ``gamma``), builds the dense ``T[s, a, s']`` that imitation needs,
-times ``mce_partition_fh`` (soft value iteration, ``pi[t, s, a]``) and ``mce_occupancy_measures`` (state
-visitation ``D[t, s]``), each as the median of ``--repeats`` runs after one warm-up, and prints one JSON
-object with the milliseconds::
-
-    .venv-imitation/bin/python scripts/imitation_venv.py MDP.npz [--repeats 3] [--save-pi PI.npy]
+    .venv-imitation/bin/python scripts/imitation_kernels.py MDP.npz [--repeats 3] [--save-pi PI.npy]
         [--save-visitation D.npy]
+
+From mirl's side, :func:`run_imitation` runs it (``scripts/bench_learn.py``,
+``tests/make_imitation_fixture.py``).
 """
 
 from __future__ import annotations
@@ -30,29 +22,19 @@ import json
 import os
 import statistics
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from side_venv import VenvError, ensure_venv
+from side_venv import VenvError
 
-ROOT = Path(__file__).resolve().parent.parent
-VENV = ROOT / ".venv-imitation"
-#: pip install commands, in this order (the stamp in the environment records them).
-REQUIREMENTS = (("torch==2.13.0",), ("imitation==1.0.1",))
-
-
-def imitation_python(venv: Path = VENV) -> Path:
-    """The python of the comparison environment ``venv``, created and installed on first use."""
-    check = "import imitation.algorithms.mce_irl, seals.base_envs"
-    return ensure_venv(venv, REQUIREMENTS, check=check, purpose="the imitation library")
+__all__ = ["run_imitation"]
 
 
 def run_imitation(python: Path, mdp_npz: Path, *options: str) -> dict[str, Any]:
-    """Run this file as the runner with ``python`` on ``mdp_npz``; its JSON result. BLAS gets one thread:
-    one core, as mirl's sparse kernels use, and a steadier clock on a shared machine."""
+    """Run this file with ``python`` (the imitation venv's) on ``mdp_npz``; its JSON result. BLAS gets
+    one thread: one core, as mirl's sparse kernels use, and a steadier clock on a shared machine."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env |= dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
     command = [str(python), str(Path(__file__).resolve()), str(mdp_npz), *options]
@@ -61,9 +43,6 @@ def run_imitation(python: Path, mdp_npz: Path, *options: str) -> dict[str, Any]:
         raise VenvError(f"the imitation runner failed: {out.stderr.strip()[-300:]}")
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
-
-
-# --- the runner (executed by the comparison environment's python) ----------------------------------------
 
 
 def _dense_mdp(path: str) -> tuple[Any, Any, Any, int, float]:
@@ -95,9 +74,6 @@ def _median_ms(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 
 def main() -> None:
-    if sys.argv[1:] == ["--setup"]:  # build the environment (scripts/imitation_load.py runs in it)
-        print(imitation_python())
-        return
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("mdp", help="an MDP written by TabularMDP.save_npz")
     parser.add_argument("--repeats", type=int, default=3)
