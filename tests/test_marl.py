@@ -1,10 +1,10 @@
-"""Multi-agent training on the Patrol env (``scripts/train_marl.py``).
+"""Multi-agent training on the Patrol env (``scripts/train_marl.py`` over ``mirl_learn.bridges.marl``).
 
 The SuperSuit + stable-baselines3 path runs in mirl's dev venv (supersuit is in the dev extra), as a
 subprocess: SuperSuit registers its own ``gymnasium.vector.utils.iterate`` for ``Discrete`` on import, which
 the other tests' processes should not get. RLlib (``ray[rllib]`` 2.61) pins gymnasium 1.2.2, which cannot
 share the dev venv (gymnasium 1.4), so its test runs the script under the python of ``.venv-marl/``, which
-``scripts/marl_venv.py`` builds on first use (a few minutes, once: that test runs everywhere, CI included).
+``scripts/side_venv.py marl`` builds on first use (a few minutes, once: that test runs everywhere, CI included).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ def train_marl() -> Iterator[ModuleType]:
 def run(python: Path | str, *args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env |= dict.fromkeys(("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"), "1")
+    env["PYTHONPATH"] = str(ROOT)  # this checkout's mirl, whichever venv's python runs the script
     command = [str(python), str(SCRIPT), *args]
     return subprocess.run(command, capture_output=True, text=True, check=False, env=env, timeout=timeout, cwd=ROOT)
 
@@ -56,10 +57,11 @@ def without_times(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ("argv", "message"),
     [
         (["walk"], "argument mode: invalid choice: 'walk'"),
-        (["rllib", "--iterations", "0"], "argument --iterations: must be a positive integer, got 0"),
-        (["sb3", "--timesteps", "-5"], "argument --timesteps: must be a positive integer, got -5"),
-        (["sb3", "--envs", "two"], "argument --envs: not an integer: 'two'"),
-        (["sb3", "--observability", "1.5"], "argument --observability: must be in (0, 1], got 1.5"),
+        (["rllib", "--iterations", "0"], "argument --iterations: expected a whole number >= 1, got 0"),
+        (["sb3", "--timesteps", "-5"], "argument --timesteps: expected a whole number >= 1, got -5"),
+        (["sb3", "--envs", "two"], "argument --envs: expected a whole number >= 1, got 'two'"),
+        (["sb3", "--observability", "1.5"], "argument --observability: expected a number in (0, 1], got 1.5"),
+        (["sb3", "--lr", "nan"], "argument --lr: expected a finite number > 0, got nan"),
         (["sb3", "--env", "mirl/Patrol-Nowhere-v2"], "--env mirl/Patrol-Nowhere-v2: not a registered PettingZoo"),
     ],
 )
@@ -83,7 +85,7 @@ def test_rllib_mode_in_the_dev_venv_names_the_marl_venv(train_marl: ModuleType) 
         train_marl.main(["rllib", "--iterations", "1"])
     message = str(exc.value.code)
     assert f"needs gymnasium=={pinned}, this python has {gymnasium.__version__}" in message
-    assert "scripts/marl_venv.py --setup" in message
+    assert "python3 scripts/side_venv.py marl" in message
     assert ".venv-marl/bin/python scripts/train_marl.py rllib" in message
 
 
@@ -141,7 +143,7 @@ def test_sb3_agent_indicator_needs_pettingzoo_names(tmp_path: Path) -> None:
 def marl_python() -> Path:
     sys.path.insert(0, str(SCRIPTS))
     try:
-        from marl_venv import marl_python as build
+        from side_venv import marl_python as build
     finally:
         sys.path.remove(str(SCRIPTS))
     return build()
@@ -169,3 +171,25 @@ def test_rllib_one_iteration_with_a_module_per_role(tmp_path: Path) -> None:
     assert returns["subject"] == pytest.approx(agents["subject_0"])
     for module in ("patroller", "subject"):  # each module saved apart, with its own observation space
         assert (tmp_path / "checkpoint" / "learner_group" / "learner" / "rl_module" / module).is_dir()
+
+
+def test_the_side_venv_builder_names_its_environments() -> None:
+    """``scripts/side_venv.py imitation|marl`` builds one; anything else is its usage line, exit 2."""
+    for argv in ([], ["ray"], ["marl", "imitation"]):
+        proc = subprocess.run(
+            [sys.executable, str(SCRIPTS / "side_venv.py"), *argv], capture_output=True, text=True, check=False
+        )
+        assert proc.returncode == 2
+        assert proc.stderr.strip() == (
+            "usage: python3 scripts/side_venv.py {imitation|marl}   (builds the environment, prints its python)"
+        )
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import side_venv
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    assert {n: e.venv.name for n, e in side_venv.ENVIRONMENTS.items()} == {
+        "imitation": ".venv-imitation",
+        "marl": ".venv-marl",
+    }
+    assert side_venv.ENVIRONMENTS["marl"].requirements[-1][:2] == ("-e", f"{ROOT}[marl]")

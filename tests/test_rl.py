@@ -926,8 +926,7 @@ def test_rl_curve_draws_reference_lines_into_every_image(tmp_path: Path) -> None
     # four reference lines beside one curve: five lines, five colours of matplotlib's cycle
     lines = [f"line {k}={0.2 * k}" for k in range(1, 5)]
     done = subprocess.run(
-        [*mirl, "curve", str(csv_path), "--out", str(outs[1])]
-        + [a for line in lines for a in ("--line", line)],
+        [*mirl, "curve", str(csv_path), "--out", str(outs[1])] + [a for line in lines for a in ("--line", line)],
         capture_output=True,
         text=True,
         env={**os.environ, "MPLBACKEND": "Agg"},

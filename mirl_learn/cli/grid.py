@@ -178,7 +178,12 @@ def add_compare_parser(sub: Any) -> None:
         "against each other, each labelled method against its unlabelled twin, and every --pair; for the methods "
         "that learn, their mean policy agreement and paired t-tests of it.",
     )
-    p.add_argument("sweeps", nargs="+", metavar="DIR[:LABEL]", help="sweeps' results directories (a results.sqlite store or a results.csv in each)")
+    p.add_argument(
+        "sweeps",
+        nargs="+",
+        metavar="DIR[:LABEL]",
+        help="sweeps' results directories (a results.sqlite store or a results.csv in each)",
+    )
     p.add_argument(
         "--pair",
         nargs=2,
