@@ -34,6 +34,7 @@ import numpy as np
 from scipy import stats
 
 from mirl_env.world import WorldModel, resolve_config, world_model
+from mirl_learn.cli.types import nonneg_int, observability, positive_int
 from mirl_learn.learners.chains import SightingCheck
 from mirl_learn.learners.maxent import maxent_irl
 from mirl_learn.learners.metrics import policy_agreement
@@ -96,11 +97,13 @@ def diagnose(model: WorldModel, obs: Observations, n: int, max_evaluations: int)
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default="hallway-v2")
-    parser.add_argument("--seeds", type=int, default=6)
-    parser.add_argument("--first-seed", type=int, default=0, help="episode seeds first-seed .. first-seed + seeds - 1")
-    parser.add_argument("--observability", type=float, nargs="+", default=[0.14, 0.43, 1.0])
-    parser.add_argument("--observe-steps", type=int, default=100)
-    parser.add_argument("--max-evaluations", type=int, default=150)
+    parser.add_argument("--seeds", type=positive_int, default=6)
+    parser.add_argument(
+        "--first-seed", type=nonneg_int, default=0, help="episode seeds first-seed .. first-seed + seeds - 1"
+    )
+    parser.add_argument("--observability", type=observability, nargs="+", default=[0.14, 0.43, 1.0])
+    parser.add_argument("--observe-steps", type=positive_int, default=100)
+    parser.add_argument("--max-evaluations", type=positive_int, default=150)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     model = world_model(resolve_config(None, args.config))

@@ -33,6 +33,7 @@ import numpy as np
 
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
+from mirl_learn.cli.types import nonneg_int, observability, positive_int
 from mirl_learn.learners.evidence import equilibrium_evidence, evidence_weights
 from mirl_learn.learners.mirl import mirl_interaction
 from mirl_learn.learners.observations import Observations, from_sightings
@@ -59,10 +60,10 @@ def entropy(w: np.ndarray) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default="hallway-v2")
-    parser.add_argument("--seeds", type=int, default=8)
-    parser.add_argument("--first-seed", type=int, default=0)
-    parser.add_argument("--observability", type=float, nargs="+", default=[0.14, 0.43, 1.0])
-    parser.add_argument("--observe-steps", type=int, nargs="+", default=[50, 100, 200])
+    parser.add_argument("--seeds", type=positive_int, default=8)
+    parser.add_argument("--first-seed", type=nonneg_int, default=0)
+    parser.add_argument("--observability", type=observability, nargs="+", default=[0.14, 0.43, 1.0])
+    parser.add_argument("--observe-steps", type=positive_int, nargs="+", default=[50, 100, 200])
     parser.add_argument(
         "--policies",
         choices=["learned", "true"],

@@ -22,6 +22,7 @@ import numpy as np
 from mirl_env import PatrolWorld, load_config, world_model
 from mirl_env.constants import HEADING_DELTA, Action
 from mirl_env.world import WorldModel
+from mirl_learn.cli.types import nonneg_int, positive_int
 
 
 def turning_cells(model: WorldModel) -> set[int]:
@@ -87,9 +88,9 @@ def stats(name: str, *, episodes: int, steps: int, seed: int) -> dict[str, float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--configs", nargs="+", default=["hallway", "hallway-v1", "office", "office-v1"])
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=positive_int, default=20)
+    parser.add_argument("--steps", type=positive_int, default=2000)
+    parser.add_argument("--seed", type=nonneg_int, default=0)
     args = parser.parse_args()
     print(f"{'config':<26}{'laps':>8}{'reversals away / lap':>22}{'lap mean':>10}{'lap CV':>8}")
     for name in args.configs:

@@ -20,16 +20,9 @@ import sys
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
+from mirl_learn.cli.types import nonneg_int, observation_setting, positive_int, probability, workers
 from mirl_learn.statistics import wilson
 from mirl_learn.subject.trial import run_trial
-
-
-def _setting(text: str) -> tuple[float, int]:
-    try:
-        obs, steps = text.split(":")
-        return float(obs), int(steps)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 1.0:100, got {text!r}") from None
 
 
 def _one(job: tuple[str, str, float, float, int, int]) -> tuple[float, float, int, str]:
@@ -44,15 +37,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default="hallway-v2")
     parser.add_argument("--method", default="known-policy")
-    parser.add_argument("--thresholds", nargs="+", type=float, default=[0.5, 0.7, 0.8, 0.9, 0.95])
-    parser.add_argument("--settings", nargs="+", type=_setting, default=[(1.0, 100), (0.14, 50)])
-    parser.add_argument("--seeds", type=int, default=60)
-    parser.add_argument("--first-seed", type=int, default=1_000_000)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--thresholds", nargs="+", type=probability, default=[0.5, 0.7, 0.8, 0.9, 0.95])
+    parser.add_argument("--settings", nargs="+", type=observation_setting, default=[(1.0, 100), (0.14, 50)])
+    parser.add_argument("--seeds", type=positive_int, default=60)
+    parser.add_argument("--first-seed", type=nonneg_int, default=1_000_000)
+    parser.add_argument("--workers", type=workers, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.workers < 1 or any(not 0 <= t <= 1 for t in args.thresholds):
-        parser.error("--seeds and --workers must be at least 1 and thresholds in [0, 1]")
     jobs = [
         (args.config, args.method, th, obs, steps, args.first_seed + s)
         for th in args.thresholds

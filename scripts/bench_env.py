@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 import mirl_env
+from mirl_learn.cli.types import positive_int
 
 
 def gym_steps_per_second(env_id: str, steps: int, seed: int = 0) -> float:
@@ -72,10 +73,10 @@ def vector_steps_per_second(env_id: str, num_envs: int, steps: int, seed: int = 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=50_000)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--vector-envs", type=int, default=1024)
-    parser.add_argument("--vector-steps", type=int, default=2000)
+    parser.add_argument("--steps", type=positive_int, default=50_000)
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--vector-envs", type=positive_int, default=1024)
+    parser.add_argument("--vector-steps", type=positive_int, default=2000)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     warnings.filterwarnings("ignore")

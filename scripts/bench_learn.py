@@ -68,6 +68,7 @@ from mirl_env.constants import GOAL, HALLWAY, N_HEADINGS, PATROLLER_CELLS, START
 from mirl_env.maps import GridMap, load_map, map_from_text, office_floor
 from mirl_env.rollout import demonstrations
 from mirl_env.world import world_model
+from mirl_learn.cli.types import positive_int
 from mirl_learn.learners.maxent import maxent_irl
 from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
 from mirl_learn.learners.solvers import soft_value_iteration, state_visitation, value_iteration
@@ -180,10 +181,12 @@ def targets(rows: list[dict]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--horizon", type=int, default=100)
-    parser.add_argument("--irl-max-states", type=int, default=120_000)
-    parser.add_argument("--max-states", type=int, default=None, help="leave out MDPs of more states (default: none)")
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--horizon", type=positive_int, default=100)
+    parser.add_argument("--irl-max-states", type=positive_int, default=120_000)
+    parser.add_argument(
+        "--max-states", type=positive_int, default=None, help="leave out MDPs of more states (default: none)"
+    )
     parser.add_argument("--no-imitation", action="store_true", help="time mirl only (no comparison environment)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()

@@ -21,12 +21,13 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from mirl_learn.cli.types import positive_int  # noqa: E402
 from mirl_learn.experiments.sweep import SweepSpec, run_sweep  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--trials", type=int, default=40)
+    parser.add_argument("--trials", type=positive_int, default=40)
     parser.add_argument("--method", default="mirl-interaction")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()

@@ -39,6 +39,7 @@ import time  # noqa: E402
 from collections import Counter  # noqa: E402
 
 from mirl_env.world import resolve_config, world_model  # noqa: E402
+from mirl_learn.cli.types import observation_setting, positive_int  # noqa: E402
 from mirl_learn.learners.observations import watch_from_start  # noqa: E402
 from mirl_learn.subject.methods import get_method  # noqa: E402
 from mirl_learn.subject.trial import run_trial  # noqa: E402
@@ -50,14 +51,6 @@ FIT_TARGET = 1.0
 PLANNERS = ("react", "routes")
 #: The most a reacting trial may take, median seconds, by map.
 TARGETS = {"hallway": 2.0, "office": 5.0}
-
-
-def _setting(text: str) -> tuple[float, int]:
-    try:
-        obs, steps = text.split(":")
-        return float(obs), int(steps)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 1.0:100, got {text!r}") from None
 
 
 def bench(config: str, method: str, planner: str, obs: float, steps: int, seeds: range) -> dict:
@@ -100,9 +93,9 @@ def bench_fit(config: str, method: str, obs: float, steps: int, seeds: range) ->
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5, help="seeds per point (0..repeats-1)")
+    parser.add_argument("--repeats", type=positive_int, default=5, help="seeds per point (0..repeats-1)")
     parser.add_argument("--configs", nargs="+", default=["hallway-v2", "office-v2"])
-    parser.add_argument("--settings", nargs="+", type=_setting, default=[(1.0, 100), (0.14, 50)])
+    parser.add_argument("--settings", nargs="+", type=observation_setting, default=[(1.0, 100), (0.14, 50)])
     parser.add_argument("--learners", nargs="*", default=list(LEARNERS), help="methods whose single fit is timed")
     parser.add_argument("--no-trials", action="store_true", help="time only the fits")
     parser.add_argument("--json", action="store_true")

@@ -22,6 +22,7 @@ __all__ = [
     "json_object",
     "nonneg_int",
     "observability",
+    "observation_setting",
     "positive_fraction",
     "positive_int",
     "probability",
@@ -69,6 +70,15 @@ def observability(text: str) -> float:
     if not 0.0 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"observability must be in [0, 1], got {v}")
     return v
+
+
+def observation_setting(text: str) -> tuple[float, int]:
+    """``OBSERVABILITY:STEPS`` (e.g. ``1.0:100``): a degree of observability and the steps L
+    watches."""
+    obs, sep, steps = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 1.0:100, got {text!r}")
+    return observability(obs), nonneg_int(steps)
 
 
 def positive_fraction(text: str) -> float:
