@@ -132,3 +132,54 @@ def test_the_parser_imports_neither_torch_nor_stable_baselines3() -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"
     assert "mirl rl paired" in done.stdout
+
+
+@pytest.mark.parametrize(
+    ("kind", "text", "value"),
+    [
+        ("observability", "0.14", 0.14),
+        ("probability", "1", 1.0),
+        ("positive_fraction", "1.0", 1.0),
+        ("nonneg_int", "0", 0),
+        ("positive_int", "7", 7),
+        ("workers", "256", 256),
+        ("finite_nonneg", "0", 0.0),
+        ("finite_positive", "3e-4", 3e-4),
+        ("observation_setting", "0.14:50", (0.14, 50)),
+        ("json_object", '{"ent_coef": 0.01}', {"ent_coef": 0.01}),
+    ],
+)
+def test_argument_types_read_good_values(kind: str, text: str, value: object) -> None:
+    from mirl_learn.cli import types
+
+    assert getattr(types, kind)(text) == value
+
+
+@pytest.mark.parametrize(
+    ("kind", "text", "message"),
+    [
+        ("observability", "1.01", "observability must be in [0, 1], got 1.01"),
+        ("observability", "nan", "observability must be in [0, 1], got nan"),
+        ("probability", "-0.5", "a probability must be in [0, 1], got -0.5"),
+        ("unit_interval", "x", "expected a number in [0, 1], got 'x'"),
+        ("positive_fraction", "0", "expected a number in (0, 1], got 0.0"),
+        ("nonneg_int", "-1", "expected a whole number >= 0, got -1"),
+        ("nonneg_int", "1.5", "expected a whole number >= 0, got '1.5'"),
+        ("positive_int", "0", "expected a whole number >= 1, got 0"),
+        ("workers", "257", "at most 256 workers, got 257"),
+        ("finite_nonneg", "inf", "expected a finite number >= 0, got inf"),
+        ("finite_positive", "0", "expected a finite number > 0, got 0.0"),
+        ("observation_setting", "1.0", "expected OBSERVABILITY:STEPS such as 1.0:100, got '1.0'"),
+        ("observation_setting", "1.0:-3", "expected a whole number >= 0, got -3"),
+        ("json_object", "[1]", "expected a JSON object such as"),
+        ("json_object", '{"a": NaN}', "NaN is not allowed"),
+    ],
+)
+def test_argument_types_refuse_bad_values(kind: str, text: str, message: str) -> None:
+    import argparse
+
+    from mirl_learn.cli import types
+
+    with pytest.raises(argparse.ArgumentTypeError) as exc:
+        getattr(types, kind)(text)
+    assert message in str(exc.value)
