@@ -183,3 +183,27 @@ def test_argument_types_refuse_bad_values(kind: str, text: str, message: str) ->
     with pytest.raises(argparse.ArgumentTypeError) as exc:
         getattr(types, kind)(text)
     assert message in str(exc.value)
+
+
+def test_rl_compare_writes_every_trial_and_the_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``mirl rl compare`` without a model: each method's trials on seeds 0..N-1 as CSV rows, and
+    the summaries (Wilson intervals of mirl_learn.statistics) in the JSON beside it."""
+    import csv
+
+    from mirl_learn.statistics import wilson
+
+    out = tmp_path / "deep" / "trials.csv"
+    argv = ["rl", "compare", "--methods", "random", "known-policy", "--seeds", "2", "--workers", "1"]
+    assert main([*argv, "--observe-steps", "20", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed[-1] == f"wrote {out} and {out.with_suffix('.json')}"
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["method"], r["seed"] != "") for r in rows] == [("random", True)] * 2 + [("known-policy", True)] * 2
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["command"]["methods"] == ["random", "known-policy"]
+    assert meta["command"]["rows"] == str(out)
+    for s in meta["summary"]:
+        assert s["n"] == 2
+        assert s["success_ci"] == list(wilson(s["success"], 2))
+    assert [json.loads(line) for line in printed[:-1]] == meta["summary"]
