@@ -15,10 +15,10 @@ it times, as the median of ``--repeats`` runs after one warm-up:
   ``--irl-max-states`` states).
 
 imitation (1.0.1) pins gymnasium 0.29, so it runs in a virtual environment of its own,
-``.venv-imitation/`` in the repository (ignored by git), which ``scripts/imitation_venv.py``
+``.venv-imitation/`` in the repository (ignored by git), which ``scripts/side_venv.py``
 creates on the first run (``python3 -m venv``, then ``pip install torch==2.13.0`` and
-``imitation==1.0.1``: a few minutes). There that script's runner reads each MDP from the
-.npz that ``TabularMDP.save_npz`` writes (arrays only, no pickle). ``--no-imitation`` skips it.
+``imitation==1.0.1``: a few minutes). There ``scripts/imitation_kernels.py`` reads each MDP
+from the .npz that ``TabularMDP.save_npz`` writes (arrays only, no pickle). ``--no-imitation`` skips it.
 
 How the comparison is kept fair:
 
@@ -60,13 +60,15 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from imitation_venv import VenvError, imitation_python, run_imitation
+from imitation_kernels import run_imitation
+from side_venv import VenvError, imitation_python
 
 import mirl_env
 from mirl_env.constants import GOAL, HALLWAY, N_HEADINGS, PATROLLER_CELLS, START, WALL
 from mirl_env.maps import GridMap, load_map, map_from_text, office_floor
 from mirl_env.rollout import demonstrations
 from mirl_env.world import world_model
+from mirl_learn.cli.types import positive_int
 from mirl_learn.learners.maxent import maxent_irl
 from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
 from mirl_learn.learners.solvers import soft_value_iteration, state_visitation, value_iteration
@@ -179,10 +181,12 @@ def targets(rows: list[dict]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--horizon", type=int, default=100)
-    parser.add_argument("--irl-max-states", type=int, default=120_000)
-    parser.add_argument("--max-states", type=int, default=None, help="leave out MDPs of more states (default: none)")
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--horizon", type=positive_int, default=100)
+    parser.add_argument("--irl-max-states", type=positive_int, default=120_000)
+    parser.add_argument(
+        "--max-states", type=positive_int, default=None, help="leave out MDPs of more states (default: none)"
+    )
     parser.add_argument("--no-imitation", action="store_true", help="time mirl only (no comparison environment)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
