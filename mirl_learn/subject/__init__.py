@@ -4,9 +4,9 @@
   :class:`SubjectView` it is handed, its :class:`SubjectSettings` and :class:`Report`);
 * :mod:`.methods`: the methods by name (and :func:`~.methods.register_method` for new ones);
 * :mod:`.planning`: the planning methods' shared policy (observe, learn, project, plan, go),
-  with its planners: :mod:`.react` (re-plan every step, the default), :mod:`.routes` (a
-  shortest route and its best start time, over :mod:`.paths`) and :mod:`.planner` (the
-  paper's time-indexed MDP);
+  with its planners behind one protocol, chosen by name (:mod:`.planners`): :mod:`.react`
+  (re-plan every step, the default), :mod:`.routes` (a shortest route and its best start
+  time, over :mod:`.paths`) and :mod:`.planner` (the paper's time-indexed MDP);
 * :mod:`.clairvoyant`: the bound on any subject; :mod:`.trial`: one penetration trial, judged.
 
 ``from mirl_learn.subject import SubjectView`` (the protocol's names) works as it did when

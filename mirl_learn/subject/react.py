@@ -1,8 +1,8 @@
 """The reacting subject: at every step L updates what it believes from what it sees now,
 re-plans from where it stands, and goes on, waits, turns back or stays at S.
 
-:class:`Reactor` is the per-episode machinery behind the ``react`` planner of
-:class:`~mirl_learn.subject.planning.PlanningPolicy` (the default): a particle filter over the
+:class:`~mirl_learn.subject.planners.ReactPlanner` is the per-episode machinery behind the
+``react`` planner of :class:`~mirl_learn.subject.planning.PlanningPolicy` (the default): a particle filter over the
 patrollers' joint state (:class:`~mirl_learn.learners.projection.Tracker`, L's model of them:
 the policies and equilibria it knows or learned, the model noise), advanced one step per
 time step and conditioned on the step's sightings and on the cells L watched (which move
