@@ -15,10 +15,16 @@ Some tables are from an older version of the code whose behaviour changed delibe
 since; their mismatches are expected (``xfail(strict=True)``: a trial that starts matching
 fails the test, so that the index in docs/results/README.md can be corrected). Each spec's
 twin in configs/sweeps must describe the same sweep (but ``runs_per_point``).
+
+Each spec's resolved form (what ``mirl sweep`` writes beside new results,
+``spec.resolved.yaml``: every default written out) reads back through the loader and runs
+the same trials with the same settings, and its first trial gives the same row as the
+archived spec's own.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 from functools import cache
@@ -28,7 +34,10 @@ from typing import Any
 import pytest
 
 from mirl_learn.experiments.results import read_results
-from mirl_learn.experiments.sweep import SweepSpec, Trial, load_spec, run_one, trials
+from mirl_learn.experiments.sweep import SweepSpec, Trial, load_spec, resolve_spec, run_one, trials
+from mirl_learn.experiments.sweep.provenance import resolved_text
+from mirl_learn.subject.methods import get_method
+from mirl_learn.subject.policy import SubjectSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -156,3 +165,41 @@ def test_first_trial_reproduces_its_stored_row(entry: str, method: str, monkeypa
     row = run_one(trial)
     assert row["error"] == ""
     assert differences(stored[trial.trial_id], row) == {}
+
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_the_resolved_spec_runs_the_same_trials_with_the_same_settings(
+    entry: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.chdir(ROOT)
+    archived = _spec(entry)
+    path = tmp_path / "spec.resolved.yaml"
+    path.write_text(resolved_text(resolve_spec(archived)), encoding="utf-8")
+    resolved = load_spec(path)
+    old, new = trials(archived), trials(resolved)
+    assert [(t.trial_id, t.seed, t.config, t.method, t.run) for t in new] == [
+        (t.trial_id, t.seed, t.config, t.method, t.run) for t in old
+    ]
+    # every setting explicit, and the same as the archived spec's with today's defaults
+    fields = [f.name for f in dataclasses.fields(SubjectSettings) if f.name != "observe_steps"]
+    assert sorted(resolved.subject) == sorted(fields)
+    assert SubjectSettings.from_options(0, resolved.subject) == SubjectSettings.from_options(0, archived.subject)
+    for method in archived.factors.method:
+        given = archived.method_options.get(method, {})
+        kind = type(get_method(method, **given))
+        assert resolved.method_options[method] == {**kind.option_defaults(), **given}
+
+
+def test_the_resolved_spec_reproduces_a_stored_row(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A pinned learner's trial (the second run of its first point: the first is rerun
+    above), from its sweep's resolved spec (every option and setting explicit), gives the
+    stored row."""
+    entry, method = "v2-hallway-learners", "mirl"
+    monkeypatch.chdir(ROOT)
+    trial = [t for t in trials(resolve_spec(_spec(entry))) if t.method == method][1]
+    assert trial.run == 1
+    assert ("planner", "react") in trial.subject_options
+    assert ("search", "best") in trial.method_options
+    row = run_one(trial)
+    assert row["error"] == ""
+    assert differences(_stored(entry)[trial.trial_id], row) == {}

@@ -4,6 +4,7 @@ and prints what :mod:`mirl_learn.cli.reports` makes of the result. Returns the e
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -201,9 +202,16 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from mirl_learn.experiments.sweep import load_spec, run_sweep, with_runs_per_point
+    from mirl_learn.experiments.sweep import load_spec, provenance_differences, run_sweep, with_runs_per_point
 
     spec = load_spec(args.spec)
+    changed = provenance_differences(spec)  # a resolved spec made with other configs or code
+    if changed:
+        print(
+            f"mirl sweep: warning: {args.spec} was resolved with other inputs ({'; '.join(changed)}): "
+            "its rows may differ from the sweep it was written by",
+            file=sys.stderr,
+        )
     if args.runs_per_point is not None:  # a prefix of the full sweep: the same trials, ids and seeds
         spec = with_runs_per_point(spec, args.runs_per_point)
     counts = run_sweep(

@@ -24,6 +24,7 @@ Add your own with :func:`register_method`.
 from __future__ import annotations
 
 import importlib
+import inspect
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -35,7 +36,7 @@ from mirl_env.constants import Action
 from mirl_env.world import WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.learners.dynamics import NOISE, em_with_noise
-from mirl_learn.learners.em import mirl_em
+from mirl_learn.learners.em import em_fit, mirl_em
 from mirl_learn.learners.learned import Learned
 from mirl_learn.learners.mirl import EQUILIBRIUM_WEIGHTS, SEARCHES, maxent_fit, mirl_interaction, mirl_star
 from mirl_learn.learners.observations import Observations
@@ -149,6 +150,12 @@ class RandomStart(SubjectPolicy):
         return int(self.shortest[view.pose])
 
 
+def _keyword_defaults(func: Callable[..., Any], names: list[str]) -> dict[str, Any]:
+    """The defaults of ``func``'s keyword parameters ``names`` (each must have one)."""
+    params = inspect.signature(func).parameters
+    return {name: params[name].default for name in names}
+
+
 def _check_search(options: dict[str, Any]) -> None:
     if "search" in options and options["search"] not in SEARCHES:
         raise UsageError(f"search must be one of {list(SEARCHES)}, got {options['search']!r}")
@@ -168,6 +175,10 @@ class MIRLStar(PlanningPolicy):
     @classmethod
     def option_names(cls) -> list[str]:
         return ["max_evaluations", "search", "samples", "seed"]
+
+    @classmethod
+    def option_defaults(cls) -> dict[str, Any]:
+        return _keyword_defaults(mirl_star, cls.option_names())
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -194,6 +205,10 @@ class MIRLInteraction(PlanningPolicy):
     def option_names(cls) -> list[str]:
         return ["max_evaluations", "rollouts_per_candidate", "seed", "search", "samples", "weights"]
 
+    @classmethod
+    def option_defaults(cls) -> dict[str, Any]:
+        return _keyword_defaults(mirl_interaction, cls.option_names())
+
     def __init__(self, **options: Any):
         super().__init__(**options)
         _check_search(options)
@@ -216,6 +231,12 @@ class MIRLEM(PlanningPolicy):
     @classmethod
     def option_names(cls) -> list[str]:
         return ["max_iter", "tol", "l2", "jump", "m_iter", "samples", "seed", "noise"]
+
+    @classmethod
+    def option_defaults(cls) -> dict[str, Any]:
+        """:func:`~mirl_learn.learners.em.em_fit`'s defaults (``noise: em`` passes them on
+        too), and ``noise: given``."""
+        return {**_keyword_defaults(em_fit, [n for n in cls.option_names() if n != "noise"]), "noise": "given"}
 
     def __init__(self, **options: Any):
         super().__init__(**options)

@@ -201,6 +201,13 @@ class SubjectPolicy:
         """The options this method takes."""
         return []
 
+    @classmethod
+    def option_defaults(cls) -> dict[str, Any]:
+        """The value each of its options takes when left out (an option without one, such as
+        ``rl``'s ``model``, is required): a sweep's resolved spec writes them out. Passing an
+        option its default acts as leaving it out. Default: none."""
+        return {}
+
     def check_world(self, config: EnvConfig, grid_map: GridMap) -> None:
         """Raise UsageError (or FileNotFoundError) if this method cannot run in the world of
         ``config`` on ``grid_map``, e.g. a trained agent's files are missing or were made for

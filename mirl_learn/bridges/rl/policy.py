@@ -61,6 +61,11 @@ class RLPolicy(SubjectPolicy):
     def option_names(cls) -> list[str]:
         return ["model", "deterministic", "watch_learner"]
 
+    @classmethod
+    def option_defaults(cls) -> dict[str, Any]:
+        """``model`` is required; ``watch_learner: null`` reads the learner the agent was trained with."""
+        return {"deterministic": True, "watch_learner": None}
+
     def check_world(self, config: EnvConfig, grid_map: GridMap) -> None:
         """The model directory holds a model (``env.json`` and ``model.zip``) trained for this world."""
         meta = read_env_json(self.out_dir)

@@ -36,6 +36,16 @@ repeated factor values, no YAML aliases or repeated keys, method options of thei
 (:data:`OPTION_TYPES`), and every config, map and model it names loaded and fit for its
 worlds (:func:`check_inputs`; paths are relative to the working directory).
 
+Beside the store a sweep writes, atomically and before any trial runs, the spec it was given
+(``DIR/spec.yaml``) and its resolved spec (``DIR/spec.resolved.yaml``,
+:func:`~mirl_learn.experiments.sweep.provenance.resolve_spec`): the same spec with every
+default written out (every factor, every subject setting, every option of every method)
+and a ``provenance`` record (each config's and map's content hash, mirl's version and git
+commit). A spec that leaves a setting out follows the defaults of the code that runs it;
+the resolved spec does not: ``mirl sweep DIR/spec.resolved.yaml --out OTHER`` runs the same
+trials with the same settings and, with the same configs and code, gives the same rows
+(:func:`provenance_differences` names what has changed since).
+
 :func:`run_one` is the one trial runner: sweeps use it, and so does any other batch of
 trials (:func:`seeded_trials`, :func:`run_trials`; e.g. the RL comparison).
 """
@@ -43,12 +53,7 @@ trials (:func:`seeded_trials`, :func:`run_trials`; e.g. the RL comparison).
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import importlib.metadata
-import importlib.util
-import json
 import signal
-import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -57,10 +62,7 @@ from typing import Any
 
 import yaml
 
-from mirl_env.config import ConfigError
 from mirl_env.files import atomic_open
-from mirl_env.maps import MapError, load_map
-from mirl_env.world import resolve_config
 from mirl_learn.errors import SpecError, UsageError
 from mirl_learn.experiments.results import (
     import_results,
@@ -72,6 +74,14 @@ from mirl_learn.experiments.results import (
 )
 from mirl_learn.experiments.store import Owner, SweepStore, create_store, identity_differences, open_store, store_path
 from mirl_learn.experiments.sweep.pool import check_backend, make_runner, run_trials
+from mirl_learn.experiments.sweep.provenance import (
+    RESOLVED_SPEC,
+    code_version,
+    provenance_differences,
+    resolve_spec,
+    sweep_identity,
+    write_resolved,
+)
 from mirl_learn.experiments.sweep.runs import Trial, run_one, seeded_trials, trials
 from mirl_learn.experiments.sweep.spec import (
     MAX_TRIALS,
@@ -86,6 +96,7 @@ from mirl_learn.experiments.sweep.spec import (
 __all__ = [
     "MAX_TRIALS",
     "OPTION_TYPES",
+    "RESOLVED_SPEC",
     "SpecError",
     "SweepSpec",
     "Trial",
@@ -93,7 +104,9 @@ __all__ = [
     "code_version",
     "export_results",
     "load_spec",
+    "provenance_differences",
     "read_results",
+    "resolve_spec",
     "result_columns",
     "run_one",
     "run_sweep",
@@ -106,59 +119,7 @@ __all__ = [
 ]
 
 
-# -- a sweep's identity ---------------------------------------------------------------------------------------
-
-
-def _git_commit() -> str | None:
-    """The commit of the checkout mirl runs from, if it runs from one (and git is there)."""
-    import mirl_learn
-
-    root = Path(mirl_learn.__file__).resolve().parents[1]  # the checkout holding the package
-    if not (root / ".git").exists():
-        return None
-    try:
-        proc = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return proc.stdout.strip() or None if proc.returncode == 0 else None
-
-
-def code_version() -> dict[str, str | None]:
-    """mirl's version and, when it runs from a git checkout, the commit."""
-    try:
-        version = importlib.metadata.version("mirl")
-    except importlib.metadata.PackageNotFoundError:
-        version = "unknown"
-    return {"mirl": version, "commit": _git_commit()}
-
-
-def _config_identity(name: str) -> dict[str, str]:
-    """A config's content hash (the validated config, its map reference left out) and its map's."""
-    try:
-        cfg = resolve_config(config=name)
-    except (ConfigError, OSError) as exc:
-        return {"error": str(exc)[:300]}
-    dump = cfg.model_dump(mode="json", exclude={"map"})
-    out = {"config_sha256": hashlib.sha256(json.dumps(dump, sort_keys=True).encode()).hexdigest()[:16]}
-    try:
-        out["map_hash"] = load_map(cfg.map).hash
-    except (MapError, OSError) as exc:
-        out["map_error"] = str(exc)[:300]
-    return out
-
-
-def sweep_identity(spec: SweepSpec) -> dict[str, Any]:
-    """What a sweep's rows are made from: the spec (but ``runs_per_point``: more runs extend
-    the same sweep; an empty ``subject`` is left out, as before it existed), each config's
-    and map's content hash, and the code version."""
-    left_out = {"runs_per_point"} | (set() if spec.subject else {"subject"})
-    return {
-        "spec": spec.model_dump(mode="json", exclude=left_out),
-        "configs": {name: _config_identity(name) for name in spec.factors.config},
-        "code": code_version(),
-    }
+# -- a sweep's store ------------------------------------------------------------------------------------------
 
 
 def _refusal(store: SweepStore, identity: dict[str, Any]) -> str:
@@ -330,11 +291,14 @@ def run_sweep(
     ran = failed = 0
     t0 = time.perf_counter()
     try:
-        spec_text = yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False)
+        left_out = set() if spec.provenance is not None else {"provenance"}
+        spec_text = yaml.safe_dump(spec.model_dump(mode="json", exclude=left_out), sort_keys=False)
         spec_file = directory / "spec.yaml"
         if not spec_file.is_file() or spec_file.read_text(encoding="utf-8") != spec_text:
             with _writing(spec_file), atomic_open(spec_file) as fh:
                 fh.write(spec_text.encode())
+        with _writing(directory / RESOLVED_SPEC):
+            write_resolved(resolve_spec(spec, identity), directory)
         settled = store.settled(retry=retry)
         todo = [t for t in everything if t.trial_id not in settled]
         claims = _Claims(store, todo, owner, retry=retry, since=started)

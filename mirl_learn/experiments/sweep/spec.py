@@ -96,7 +96,7 @@ OPTION_TYPES: dict[str, dict[str, Any]] = {
         "seed": _Seed,
         "noise": _Name,
     },
-    "rl": {"model": _Name, "deterministic": StrictBool, "watch_learner": _Name},
+    "rl": {"model": _Name, "deterministic": StrictBool, "watch_learner": _Name | None},
 }
 
 
@@ -158,6 +158,17 @@ class Factors(BaseModel):
         return v
 
 
+class Provenance(BaseModel):
+    """What a resolved spec's rows were made from (:mod:`.provenance`): each config's and map's
+    content hash by config name, and the code version (``mirl``, ``commit``). A record only:
+    no trial reads it."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    configs: dict[_Name, dict[_Name, _Name]]
+    code: dict[_Name, _Name | None]
+
+
 class SweepSpec(BaseModel):
     """A validated sweep spec."""
 
@@ -172,6 +183,8 @@ class SweepSpec(BaseModel):
     #: How every trial's subject proceeds: fields of :class:`~mirl_learn.subject.policy.SubjectSettings`
     #: but ``observe_steps`` (a factor), e.g. ``{planner: routes}`` or ``{threshold: 0.9}``.
     subject: dict[str, _Scalar] = Field(default_factory=dict)
+    #: Written in a resolved spec (``spec.resolved.yaml``): what its rows were made from.
+    provenance: Provenance | None = None
 
     @field_validator("subject")
     @classmethod
