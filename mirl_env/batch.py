@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.model import NoiseSampler
+from mirl_env.pairstate import PairMachine
 from mirl_env.world import WorldModel
 
 __all__ = ["BatchPatrol"]
@@ -98,6 +99,7 @@ class BatchPatrol:
         self._next_flat: IntArray = model.patroller.next_pose.reshape(-1)  # [p * A + e]
         self._macro_width = int(rule.macro_table.shape[1])
         self._macro_flat: IntArray = rule.macro_table.reshape(-1)  # [s * L + k]
+        self._compiled: dict[str, PairMachine] = {}  # built on first use; a copy shares it
 
     @property
     def n_worlds(self) -> int:
@@ -132,6 +134,20 @@ class BatchPatrol:
                 self.macro_length[hit, a] = self.macro_length[hit, b] = self._profile_len[prof]
                 self.partner[hit, a], self.partner[hit, b] = b, a
 
+    def _end_macros(self, in_macro: npt.NDArray[np.bool_]) -> None:
+        """Count the running macros (``in_macro[b, n]``) one step on; those that reach their
+        length end, and their pair starts its cooldown."""
+        k = self.macro_step
+        done = in_macro & (k + 1 >= self.macro_length)
+        k += in_macro
+        if done.any():
+            for c, (a, b) in enumerate(self.pairs):
+                ended = done[:, a] & (self.partner[:, a] == b)
+                # +1: the count goes down at the end of this very step (as in PatrolWorld)
+                self.cooldown[ended, c] = self.rule.cooldown + 1
+            k[done] = -1
+            self.partner[done] = -1
+
     def step(self, intended: npt.ArrayLike, uniforms: npt.ArrayLike) -> tuple[IntArray, npt.NDArray[np.bool_]]:
         """Advance every world one step.
 
@@ -154,19 +170,107 @@ class BatchPatrol:
         if in_macro.any():
             macro = self._macro_flat[self.macro_strategy * self._macro_width + np.maximum(k, 0)]
             np.copyto(executed, macro, where=in_macro)
-            done = in_macro & (k + 1 >= self.macro_length)
-            k += in_macro
-            if done.any():
-                for c, (a, b) in enumerate(self.pairs):
-                    ended = done[:, a] & (self.partner[:, a] == b)
-                    # +1: the count goes down at the end of this very step (as in PatrolWorld)
-                    self.cooldown[ended, c] = self.rule.cooldown + 1
-                k[done] = -1
-                self.partner[done] = -1
+            self._end_macros(in_macro)
         np.subtract(self.cooldown, 1, out=self.cooldown, where=self.cooldown > 0)
         moved = self._next_flat[np.maximum(self.poses, 0) * self._n_actions + executed]
         self.poses = np.where(active, moved, -1)
         return np.where(active, executed, -1), in_macro
+
+    def advance(self, policies: npt.ArrayLike, uniforms: npt.ArrayLike) -> IntArray:
+        """Step every world ``steps = len(uniforms)`` times by the stationary ``policies``, as
+        that many :meth:`step` calls with ``intended[b, n] = policies[n, poses[b, n]]`` and
+        ``uniforms[i]`` would (nobody is placed: an inactive patroller stays inactive).
+
+        The same steps, cheaper: a free patroller's move is one lookup in the table
+        ``moves[n, p, z] = next_pose[p, e]``, where ``e`` is the action the sampler executes
+        for the intended ``policies[n, p]`` and a uniform in bin ``z`` of the sampler's
+        thresholds (the bin decides the outcome for every intended action). With two
+        patrollers the interaction state of each world is one state of a small machine
+        (:class:`~mirl_env.pairstate.PairMachine`: free, step k of profile e's macro,
+        cooling down); otherwise each step runs :meth:`step`'s triggers, macros and
+        cooldowns.
+
+        Args:
+            policies: ``pi[n, p]``, (N, P) each patroller's intended action in each pose.
+            uniforms: ``u[i, b, n]``, (steps, B, N) in [0, 1): step i's draws.
+
+        Returns:
+            ``traj[b, i, n]``, (B, steps + 1, N): the poses after i steps (index 0: now;
+            -1 inactive), a view of a time-major ``[i, n, b]`` array. The worlds are left
+            after the last step.
+        """
+        pi = np.asarray(policies, dtype=np.int64)
+        u = np.asarray(uniforms, dtype=np.float64)
+        B, N = self.poses.shape
+        P = int(self.model.patroller.next_pose.shape[0])
+        if pi.shape != (N, P):
+            raise ValueError(f"policies have shape {pi.shape}; expected {(N, P)}")
+        if u.ndim != 3 or u.shape[1:] != (B, N):
+            raise ValueError(f"uniforms have shape {u.shape}; expected (steps, {B}, {N})")
+        free, bins = self._free_moves(pi, u)  # free[n, p + 1, z]; bins[i, n, b]
+        traj = np.empty((u.shape[0] + 1, N, B), dtype=np.int64)  # traj[i, n, b]
+        traj[0] = self.poses.T
+        state = self._pair_machine.states(self, interacts=self.interacts) if N == 2 else None
+        if state is None:
+            self._advance_each(free, bins, traj)
+        else:
+            self._pair_machine.run(self, state, free, bins, traj, interacts=self.interacts)
+        return traj.transpose(2, 0, 1)
+
+    @property
+    def _pair_machine(self) -> PairMachine:
+        """The compiled :class:`~mirl_env.pairstate.PairMachine`, built once and shared by copies."""
+        if "pair_machine" not in self._compiled:
+            self._compiled["pair_machine"] = PairMachine(
+                self.rule, self._profile_idx, self._profile_len, self.model.patroller.next_pose
+            )
+        return self._compiled["pair_machine"]
+
+    def _advance_each(self, free: IntArray, bins: IntArray, traj: IntArray) -> None:
+        """:meth:`advance`'s steps with :meth:`step`'s own interaction bookkeeping."""
+        N, P1, Z = free.shape
+        moves = free.reshape(-1)
+        base = np.arange(N, dtype=np.int64) * P1 * Z + Z  # patroller n's rows, past the -1 row
+        active = self.poses >= 0
+        for i in range(bins.shape[0]):
+            if self.interacts:
+                self._trigger(active)
+            index = self.poses * Z
+            index += bins[i].T
+            index += base
+            moved = moves[index]
+            k = self.macro_step
+            in_macro = k >= 0
+            if in_macro.any():
+                macro = self._macro_flat[self.macro_strategy * self._macro_width + np.maximum(k, 0)]
+                np.copyto(moved, self._next_flat[np.maximum(self.poses, 0) * self._n_actions + macro], where=in_macro)
+                self._end_macros(in_macro)
+            np.subtract(self.cooldown, 1, out=self.cooldown, where=self.cooldown > 0)
+            self.poses = moved
+            traj[i + 1] = moved.T
+
+    def _free_moves(self, pi: IntArray, u: npt.NDArray[np.float64]) -> tuple[IntArray, IntArray]:
+        """:meth:`advance`'s free moves ``moves[n, p + 1, z]``, (N, P + 1, Z) (row 0: the -1 of
+        an inactive patroller) and the bins ``z[i, n, b]``, (steps, N, B) of the uniforms."""
+        N, P = pi.shape
+        sampler = self._sampler
+        cuts = np.unique(sampler.thresholds[np.isfinite(sampler.thresholds)])  # (Z - 1,)
+        Z = len(cuts) + 1
+        # bin z holds the uniforms in [cuts[z - 1], cuts[z]); the sampler's outcome index is
+        # the number of a row's thresholds at or below u, the same for the whole bin
+        low = np.concatenate([[-np.inf], cuts])  # (Z,)
+        outcome = (sampler.thresholds[:, None, :] <= low[None, :, None]).sum(axis=2)  # (A, Z)
+        executed = sampler.order[pi[:, :, None], outcome[pi]]  # (N, P, Z)
+        moves = np.full((N, P + 1, Z), -1, dtype=np.int64)
+        moves[:, 1:] = self.model.patroller.next_pose[np.arange(P)[None, :, None], executed]
+        ut = u.transpose(0, 2, 1)
+        bins = np.zeros(ut.shape, dtype=np.int64)
+        for k, cut in enumerate(cuts):  # the bin: the number of cuts at or below u
+            if k == 0:
+                np.greater_equal(ut, cut, out=bins)
+            else:
+                bins += ut >= cut
+        return moves, bins
 
     def copy(self) -> BatchPatrol:
         """An independent copy of every world (poses and interaction state), e.g. to forecast

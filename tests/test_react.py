@@ -17,6 +17,7 @@ from mirl_learn.subject.paths import goal_distance
 from mirl_learn.subject.planner import caught_on, dense_detects
 from mirl_learn.subject.policy import SubjectDriver, SubjectSettings
 from mirl_learn.subject.react import RouteBook, decide, go_threshold
+from mirl_learn.subject.routes import Exposure
 from mirl_learn.subject.trial import run_trial
 
 # A corridor of six cells with G at its east end; S two cells below its fourth cell, behind
@@ -143,6 +144,39 @@ def test_caught_on_matches_a_loop_over_rollouts(tiny: WorldModel) -> None:
                         continue
                     seen |= any(p >= 0 and D[p, c] for p in forecast[b, i])
                 assert caught[b, w] == seen, (trial, b, tau)
+
+
+def test_long_routes_and_scattered_waits_match_the_loop(tiny: WorldModel) -> None:
+    """Routes past one 64-bit word of steps, waits in any order, horizons that cut routes
+    short: one :class:`Exposure` scores them all as the loop over rollouts does."""
+    rng = np.random.default_rng(11)
+    D = dense_detects(tiny)
+    outcomes = set()
+    for trial in range(12):
+        forecast = _random_forecast(tiny, rng, B=6, H=int(rng.integers(60, 200)), N=2)
+        forecast[rng.random(forecast.shape) < 0.985] = -1  # sparse sightings: not every route is seen
+        seen = Exposure(D, forecast)
+        for _ in range(3):
+            cells = rng.integers(0, tiny.subject.n_cells, size=int(rng.integers(50, 150)))
+            waits = rng.choice(60, size=int(rng.integers(1, 6)), replace=False)
+            offset = int(rng.integers(0, 30))
+            wait_cell = None if trial % 4 == 0 else int(rng.integers(0, tiny.subject.n_cells))
+            caught, valid = seen.caught_on(cells, waits=waits, offset=offset, wait_cell=wait_cell)
+            same = caught_on(D, forecast, cells, waits=waits, offset=offset, wait_cell=wait_cell)
+            assert (same[0] == caught).all()
+            assert (same[1] == valid).all()
+            for w, tau in enumerate(waits):
+                timed = [wait_cell] * int(tau) + list(cells)
+                assert valid[w] == (offset + len(timed) < forecast.shape[1])
+                for b in range(forecast.shape[0]):
+                    seen_b = any(
+                        any(p >= 0 and D[p, c] for p in forecast[b, offset + k])
+                        for k, c in enumerate(timed, start=1)
+                        if c is not None and offset + k < forecast.shape[1]
+                    )
+                    assert caught[b, w] == seen_b, (trial, b, int(tau))
+                    outcomes.add(seen_b)
+    assert outcomes == {False, True}
 
 
 @pytest.mark.parametrize("on_start", [True, False])

@@ -15,6 +15,7 @@ from mirl_env.batch import BatchPatrol
 from mirl_env.constants import Action
 from mirl_env.interaction import compile_interaction
 from mirl_env.model import NoiseSampler, action_noise
+from mirl_env.pairstate import PairMachine
 from mirl_env.world import WorldModel
 from mirl_learn.learners.observations import from_sightings
 
@@ -147,3 +148,79 @@ def test_from_sightings_uses_the_observed_profiles_length() -> None:
     marked = [obs.pair_times[n][obs.in_interaction[n]].tolist() for n in range(2)]
     # turn_around's 3 steps are all identifiable moves; they are all marked
     assert marked[0] == [0, 1, 2]
+
+
+def _advance_cases() -> list[tuple[str, BatchPatrol, np.ndarray]]:
+    """(name, batch, policies): batches stepped a while, so that some worlds are mid-macro or
+    cooling down when :meth:`BatchPatrol.advance` takes over, and some patrollers inactive."""
+    rng = np.random.default_rng(7)
+    cases = []
+    for name in ("hallway", "office", "hallway-v2"):
+        model = world_model(load_config(name))
+        cases.append((name, BatchPatrol(model, 64, sampler=model.model_sampler), model.true_policy))
+    uneven = world_model(_uneven())
+    profiles = [("stop", "sidestep"), ("turn_around", "sidestep"), ("sidestep", "sidestep")]
+    mixed = BatchPatrol(uneven, 96, profiles=profiles)
+    mixed.profile[:] = rng.integers(0, len(profiles), size=96)
+    cases.append(("uneven-mixed", mixed, uneven.true_policy))
+    cases.append(("no-interactions", BatchPatrol(uneven, 32, interactions=False), uneven.true_policy))
+    exact = NoiseSampler.from_noise(action_noise(1.0))
+    cases.append(("noiseless", BatchPatrol(uneven, 32, sampler=exact), uneven.true_policy))
+    three = uneven.true_policy[[0, 1, 0]]
+    cases.append(("three-patrollers", BatchPatrol(uneven, 48, n_patrollers=3), three))
+    for _, batch, pi in cases:
+        model = batch.model
+        N = batch.n_patrollers
+        batch.poses[:] = model.patrol_start_poses[
+            rng.integers(0, len(model.patrol_start_poses), size=batch.poses.shape)
+        ]
+        for _ in range(int(rng.integers(5, 40))):
+            batch.step(pi[np.arange(N)[None, :], batch.poses], rng.random(batch.poses.shape))
+        batch.poses[rng.random(batch.n_worlds) < 0.1, N - 1] = -1  # a patroller not yet placed
+        inactive = (batch.poses < 0).any(axis=1)
+        batch.macro_step[inactive] = -1
+        batch.partner[inactive] = -1
+        batch.cooldown[inactive] = 0
+    return cases
+
+
+@pytest.mark.parametrize("case", range(7))
+def test_advance_is_the_step_repeated(case: int) -> None:
+    """Many steps at once (:meth:`BatchPatrol.advance`) give :meth:`step`'s poses, step by
+    step, and leave every world in the same state, from mid-macro and cooling starts."""
+    name, batch, pi = _advance_cases()[case]
+    B, N = batch.poses.shape
+    if N == 2:  # the two-patroller machine takes these (not the step-by-step fallback)
+        rule = batch.model.interaction
+        machine = PairMachine(
+            rule,
+            rule.profile_indices(batch.profiles),
+            rule.profile_lengths(batch.profiles),
+            batch.model.patroller.next_pose,
+        )
+        assert machine.states(batch, interacts=batch.interacts) is not None, name
+    if name not in ("no-interactions", "noiseless"):  # (noiseless patrols need not meet)
+        assert (batch.macro_step >= 0).any(), f"{name}: no world starts mid-macro"
+    u = np.random.default_rng(case).random((120, B, N))
+    fast, slow = batch.copy(), batch.copy()
+    traj = fast.advance(pi, u)
+    assert traj.shape == (B, 121, N)
+    interacting = 0
+    for i in range(120):
+        assert (traj[:, i] == slow.poses).all(), f"{name}: poses differ at step {i}"
+        _, inter = slow.step(pi[np.arange(N)[None, :], np.maximum(slow.poses, 0)], u[i])
+        interacting += int(inter.sum())
+    assert (traj[:, 120] == slow.poses).all()
+    for field in BatchPatrol._STATE:
+        assert (getattr(fast, field) == getattr(slow, field)).all(), f"{name}: {field} differs after the run"
+    if name not in ("no-interactions", "noiseless"):
+        assert interacting > 0, f"{name}: no interaction to exercise the rule"
+
+
+def test_advance_checks_its_arguments() -> None:
+    model = world_model(load_config("hallway"))
+    batch = BatchPatrol(model, 4)
+    with pytest.raises(ValueError, match="policies have shape"):
+        batch.advance(model.true_policy[:1], np.zeros((3, 4, 2)))
+    with pytest.raises(ValueError, match="uniforms have shape"):
+        batch.advance(model.true_policy, np.zeros((3, 5, 2)))

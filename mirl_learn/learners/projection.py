@@ -291,13 +291,7 @@ class Tracker:
         tracker itself does not move."""
         batch = self.batch.copy()
         B, N = batch.poses.shape
-        out = np.empty((B, steps + 1, N), dtype=np.int64)
-        out[:, 0] = batch.poses
-        u = self.rng.random((steps, B, N))
-        for i in range(steps):
-            batch.step(self._intended(batch), u[i])
-            out[:, i + 1] = batch.poses
-        return out
+        return batch.advance(self._pi_flat.reshape(N, -1), self.rng.random((steps, B, N)))
 
 
 def simulate(

@@ -9,7 +9,7 @@ time step and conditioned on the step's sightings and on the cells L watched (wh
 with L in a world with ``sensing.moving_view``), and a forecast from it at every decision.
 
 The decision (:func:`decide`) scores timed routes against the forecast rollout by rollout
-(:func:`~mirl_learn.subject.planner.caught_on`: a patroller that would see L on five steps counts
+(:meth:`~mirl_learn.subject.routes.Exposure.caught_on`: a patroller that would see L on five steps counts
 once), all with noiseless walks along shortest paths:
 
 * **go**: the shortest route from L's pose to each goal, leaving now;
@@ -40,7 +40,7 @@ import numpy.typing as npt
 from mirl_env.constants import Action
 from mirl_env.world import WorldModel
 from mirl_learn.subject.paths import shortest_path_policy, walk
-from mirl_learn.subject.planner import caught_on, dense_detects
+from mirl_learn.subject.routes import Exposure, dense_detects
 
 __all__ = ["Decision", "Option", "RouteBook", "decide", "go_threshold"]
 
@@ -60,6 +60,7 @@ class RouteBook:
         self._policy = {g: shortest_path_policy(model, frozenset({g})) for g in self.goals}
         self._policy[-1] = shortest_path_policy(model, frozenset({self.start_cell}))
         self._cache: dict[tuple[int, int], list[int]] = {}
+        self._detects: npt.NDArray[np.bool_] | None = None
 
     def route(self, target: int, pose: int) -> list[int]:
         """The poses of the walk from ``pose`` to goal cell ``target`` (-1: back to S's cell),
@@ -91,6 +92,15 @@ class RouteBook:
 
     def at_start(self, pose: int) -> bool:
         return int(self.model.subject.pose_cell[pose]) == self.start_cell
+
+    def detects_of(self, model: WorldModel) -> npt.NDArray[np.bool_]:
+        """``model.detects`` as a dense (P, Cs) bool array (:func:`dense_detects`), kept for
+        the book's own model."""
+        if model is not self.model:
+            return dense_detects(model)
+        if self._detects is None:
+            self._detects = dense_detects(model)
+        return self._detects
 
 
 @dataclass(frozen=True)
@@ -164,7 +174,8 @@ def decide(
     roll = np.asarray(forecast, dtype=np.int64)
     B = roll.shape[0]
     w = np.full(B, 1.0 / B) if weights is None else np.asarray(weights, dtype=np.float64)
-    D = dense_detects(model) if detects is None else detects
+    D = routes.detects_of(model) if detects is None else detects
+    seen = Exposure(D, roll)
     cell_of = model.subject.pose_cell
     here = int(cell_of[pose])
     limit = model.config.max_steps
@@ -179,7 +190,7 @@ def decide(
     for g in routes.goals:
         route = routes.route(g, pose)
         cells = cell_of[route[1:]]
-        caught, valid = caught_on(D, roll, cells, waits=waits, wait_cell=here)
+        caught, valid = seen.caught_on(cells, waits=waits, wait_cell=here)
         fits = valid & (t + waits + len(cells) <= limit)
         p = (w[:, None] * ~caught).sum(axis=0) * fits  # (W,)
         consider("go", Option("go", g, 0, float(p[0]), routes.action(g, pose)))
@@ -189,11 +200,11 @@ def decide(
     if not on_start:
         back = routes.route(-1, pose)
         back_cells = cell_of[back[1:]]
-        caught_back, valid_back = caught_on(D, roll, back_cells, waits=[0])
+        caught_back, valid_back = seen.caught_on(back_cells, waits=[0])
         at_s = back[-1]
         for g in routes.goals:
             cells = cell_of[routes.route(g, at_s)[1:]]
-            caught, valid = caught_on(D, roll, cells, waits=waits, offset=len(back_cells), wait_cell=routes.start_cell)
+            caught, valid = seen.caught_on(cells, waits=waits, offset=len(back_cells), wait_cell=routes.start_cell)
             fits = valid & valid_back[0] & (t + len(back_cells) + waits + len(cells) <= limit)
             p = (w[:, None] * ~(caught | caught_back)).sum(axis=0) * fits
             k = int(np.argmax(p))

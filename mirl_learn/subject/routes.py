@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from mirl_learn.subject.paths import path_poses, shortest_path_policy
 
-__all__ = ["RoutePlan", "WatchModel", "caught_on", "dense_detects", "plan_routes"]
+__all__ = ["Exposure", "RoutePlan", "WatchModel", "caught_on", "dense_detects", "plan_routes"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -120,37 +120,105 @@ def caught_on(
 
     L waits ``tau`` steps on ``wait_cell`` (its cells at index ``offset + 1 .. offset + tau``;
     None: waiting is not watched, as at a hidden S), then walks ``cells`` (its cell at
-    index ``offset + tau + j`` is ``cells[j - 1]``, j = 1..L).
+    index ``offset + tau + j`` is ``cells[j - 1]``, j = 1..L). Indices past the rollouts'
+    horizon are not watched. :meth:`Exposure.caught_on` on ``Exposure(detects, poses)``
+    (which scores many routes against one set of rollouts).
 
     Args:
         detects: ``detects[p, c]``, (P, Cs) bool (:func:`dense_detects`).
         poses: ``poses[b, i, n]``, (B, T+1, N): patroller poses at index i (-1: inactive).
         cells: (L,) subject cells of the walk.
-        waits: (W,) the waits ``tau`` to score.
+        waits: (W,) the waits ``tau >= 0`` to score.
 
     Returns:
         ``caught[b, w]``, (B, W) bool: some patroller detects L on that timed route in rollout
         b; ``valid[w]``, (W,) bool: the route ends within the rollouts' horizon.
     """
-    roll = np.asarray(poses, dtype=np.int64)
-    B, T1, N = roll.shape
-    route = np.asarray(cells, dtype=np.int64)
-    taus = np.asarray(waits, dtype=np.int64)
+    return Exposure(detects, poses).caught_on(cells, waits=waits, offset=offset, wait_cell=wait_cell)
+
+
+class Exposure:
+    """Rollouts of the patrollers, ready to score L's timed routes against (:meth:`caught_on`).
+
+    The walk is scored as bits. ``hits[s, b]`` holds bit ``j - 1`` when some patroller of
+    rollout b at index ``lo + s`` detects the walk's ``j``-th cell (a gather of a per-pose
+    bit table per patroller; ``lo`` is the first index a walk step can fall on); L, leaving
+    after ``tau`` waits, is seen on step j exactly when bit ``j - 1`` of ``hits[tau - t_lo +
+    j - 1]`` is set (``t_lo`` the least wait scored). The OR of those bits along the diagonal
+    is folded into bit 0 by shift-and-OR doubling (``x[s] |= x[s + h] >> h`` for h = 1, 2,
+    4, ...), 64 route steps a word. The poses are kept time-major (``[i, n, b]``) so that
+    every row is one contiguous run over the rollouts.
+
+    Args:
+        detects: ``detects[p, c]``, (P, Cs) bool (:func:`dense_detects`).
+        poses: ``poses[b, i, n]``, (B, T+1, N): patroller poses at index i (-1: inactive).
+    """
+
+    def __init__(self, detects: npt.NDArray[np.bool_], poses: npt.ArrayLike):
+        roll = np.asarray(poses, dtype=np.int64)
+        if roll.ndim != 3:
+            raise ValueError(f"poses have shape {roll.shape}; expected (B, T+1, N)")
+        self.detects = detects
+        self.n_rollouts, self.n_times, self.n_patrollers = roll.shape
+        self._poses = np.ascontiguousarray(roll.transpose(1, 2, 0))  # [i, n, b]
+
+    def caught_on(
+        self, cells: npt.ArrayLike, *, waits: npt.ArrayLike, offset: int = 0, wait_cell: int | None = None
+    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """:func:`caught_on` of these rollouts: ``caught[b, w]``, (B, W) and ``valid[w]``, (W,)."""
+        B, T1, N = self.n_rollouts, self.n_times, self.n_patrollers
+        roll = self._poses
+        route = np.asarray(cells, dtype=np.int64).reshape(-1)
+        taus = np.asarray(waits, dtype=np.int64).reshape(-1)
+        L, W = len(route), len(taus)
+        valid = offset + taus + L < T1 if L else np.ones(W, dtype=bool)
+        if W == 0:
+            return np.zeros((B, 0), dtype=bool), valid
+        t_lo, t_hi = int(taus.min()), int(taus.max())
+        span = t_hi - t_lo + 1  # the waits scored, as a contiguous range from t_lo
+        lo = offset + t_lo + 1  # the first index a walk step may fall on
+        hi = min(offset + t_hi + L, T1 - 1)  # the last one within the horizon
+        caught = np.zeros((W, B), dtype=bool)  # caught[w, b], transposed at the end
+        if L and hi >= lo:
+            words = _route_bits(self.detects, route)  # (P + 1, K): the last row for an inactive patroller (-1)
+            walk = np.zeros((span, B), dtype=bool)
+            for k in range(words.shape[1]):
+                table = np.ascontiguousarray(words[:, k])
+                hits = table[roll[lo : hi + 1, 0]]  # (S, B)
+                for n in range(1, N):
+                    hits |= table[roll[lo : hi + 1, n]]
+                nbits = min(64, L - 64 * k)
+                reach = 1 << (nbits - 1).bit_length()  # the doubling covers bits 0 .. reach - 1
+                x = np.zeros((span + 64 * k + reach, B), dtype=np.uint64)
+                width = min(len(hits), len(x))
+                x[:width] = hits[:width]
+                h = 1
+                while h < reach:
+                    x[:-h] |= x[h:] >> np.uint64(h)
+                    h *= 2
+                walk |= (x[64 * k : 64 * k + span] & np.uint64(1)).astype(bool)
+            caught = walk[taus - t_lo]
+        if wait_cell is not None and t_hi > 0:
+            # seen while waiting at index offset + 1 .. offset + tau: a running OR over the wait
+            first, last = offset + 1, min(offset + t_hi, T1 - 1)
+            column = np.zeros(len(self.detects) + 1, dtype=bool)  # column[p]: pose p watches the wait cell (-1: no)
+            column[:-1] = self.detects[:, wait_cell]
+            ever = np.zeros((max(last - first + 1, 0) + 1, B), dtype=bool)  # ever[tau]: seen in the first tau
+            if last >= first:
+                watched = column[roll[first : last + 1, 0]]  # (K, B)
+                for n in range(1, N):
+                    watched |= column[roll[first : last + 1, n]]
+                np.logical_or.accumulate(watched, axis=0, out=ever[1:])
+            caught = caught | ever[np.minimum(taus, len(ever) - 1)]
+        return np.ascontiguousarray(caught.T), valid
+
+
+def _route_bits(detects: npt.NDArray[np.bool_], route: npt.NDArray[np.int64]) -> npt.NDArray[np.uint64]:
+    """``words[p, k]``, (P + 1, K) uint64, K = ceil(L / 64): bit ``j % 64`` of word ``j // 64``
+    set when patroller pose p detects ``route[j]``; the last row, read for pose -1 (an
+    inactive patroller), is empty."""
     L = len(route)
-    times = offset + taus[:, None] + np.arange(1, L + 1)[None, :]  # (W, L)
-    valid = times < T1
-    t_idx = np.minimum(times, T1 - 1)
-    caught = np.zeros((B, len(taus)), dtype=bool)
-    for n in range(N):
-        pat = roll[:, t_idx, n]  # (B, W, L)
-        seen = detects[np.maximum(pat, 0), route[None, None, :]] & (pat >= 0) & valid[None]
-        caught |= seen.any(axis=2)
-    if wait_cell is not None and taus.max(initial=0) > 0:
-        # seen while waiting at index offset + 1 .. offset + tau: a running OR over the wait
-        k = np.arange(offset + 1, min(offset + int(taus.max()), T1 - 1) + 1)
-        pat = roll[:, k]  # (B, K, N)
-        watched = (detects[np.maximum(pat, 0), wait_cell] & (pat >= 0)).any(axis=2)  # (B, K)
-        ever = np.logical_or.accumulate(watched, axis=1) if len(k) else np.zeros((B, 0), dtype=bool)
-        ever = np.concatenate([np.zeros((B, 1), dtype=bool), ever], axis=1)  # ever[:, tau]: seen in the first tau
-        caught |= ever[:, np.minimum(taus, ever.shape[1] - 1)]
-    return caught, valid.all(axis=1)
+    K = (L + 63) // 64
+    packed = np.zeros((len(detects) + 1, 8 * K), dtype=np.uint8)
+    packed[:-1, : (L + 7) // 8] = np.packbits(detects[:, route], axis=1, bitorder="little")
+    return packed.view("<u8").astype(np.uint64, copy=False)
