@@ -61,6 +61,7 @@ class RouteBook:
         self._policy[-1] = shortest_path_policy(model, frozenset({self.start_cell}))
         self._cache: dict[tuple[int, int], list[int]] = {}
         self._detects: npt.NDArray[np.bool_] | None = None
+        self._bits: dict[bytes, npt.NDArray[np.uint64]] = {}
 
     def route(self, target: int, pose: int) -> list[int]:
         """The poses of the walk from ``pose`` to goal cell ``target`` (-1: back to S's cell),
@@ -101,6 +102,11 @@ class RouteBook:
         if self._detects is None:
             self._detects = dense_detects(model)
         return self._detects
+
+    def bit_cache(self, model: WorldModel) -> dict[bytes, npt.NDArray[np.uint64]] | None:
+        """Where :class:`~mirl_learn.subject.routes.Exposure` keeps the routes' bit tables
+        of :meth:`detects_of` (None for another model than the book's)."""
+        return self._bits if model is self.model else None
 
 
 @dataclass(frozen=True)
@@ -175,7 +181,7 @@ def decide(
     B = roll.shape[0]
     w = np.full(B, 1.0 / B) if weights is None else np.asarray(weights, dtype=np.float64)
     D = routes.detects_of(model) if detects is None else detects
-    seen = Exposure(D, roll)
+    seen = Exposure(D, roll, bit_cache=routes.bit_cache(model) if detects is None else None)
     cell_of = model.subject.pose_cell
     here = int(cell_of[pose])
     limit = model.config.max_steps

@@ -152,13 +152,22 @@ class Exposure:
     Args:
         detects: ``detects[p, c]``, (P, Cs) bool (:func:`dense_detects`).
         poses: ``poses[b, i, n]``, (B, T+1, N): patroller poses at index i (-1: inactive).
+        bit_cache: where to keep each walk's bit table, by its cells, across instances
+            (valid for one ``detects`` only); None keeps none.
     """
 
-    def __init__(self, detects: npt.NDArray[np.bool_], poses: npt.ArrayLike):
+    def __init__(
+        self,
+        detects: npt.NDArray[np.bool_],
+        poses: npt.ArrayLike,
+        *,
+        bit_cache: dict[bytes, npt.NDArray[np.uint64]] | None = None,
+    ):
         roll = np.asarray(poses, dtype=np.int64)
         if roll.ndim != 3:
             raise ValueError(f"poses have shape {roll.shape}; expected (B, T+1, N)")
         self.detects = detects
+        self._bits = bit_cache
         self.n_rollouts, self.n_times, self.n_patrollers = roll.shape
         self._poses = np.ascontiguousarray(roll.transpose(1, 2, 0))  # [i, n, b]
 
@@ -180,7 +189,7 @@ class Exposure:
         hi = min(offset + t_hi + L, T1 - 1)  # the last one within the horizon
         caught = np.zeros((W, B), dtype=bool)  # caught[w, b], transposed at the end
         if L and hi >= lo:
-            words = _route_bits(self.detects, route)  # (P + 1, K): the last row for an inactive patroller (-1)
+            words = self._route_bits(route)  # (P + 1, K): the last row for an inactive patroller (-1)
             walk = np.zeros((span, B), dtype=bool)
             for k in range(words.shape[1]):
                 table = np.ascontiguousarray(words[:, k])
@@ -211,6 +220,14 @@ class Exposure:
                 np.logical_or.accumulate(watched, axis=0, out=ever[1:])
             caught = caught | ever[np.minimum(taus, len(ever) - 1)]
         return np.ascontiguousarray(caught.T), valid
+
+    def _route_bits(self, route: npt.NDArray[np.int64]) -> npt.NDArray[np.uint64]:
+        if self._bits is None:
+            return _route_bits(self.detects, route)
+        key = route.tobytes()
+        if key not in self._bits:
+            self._bits[key] = _route_bits(self.detects, route)
+        return self._bits[key]
 
 
 def _route_bits(detects: npt.NDArray[np.bool_], route: npt.NDArray[np.int64]) -> npt.NDArray[np.uint64]:
