@@ -22,6 +22,7 @@ then sits out ``cooldown`` steps; all move through ``next_pose``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -99,7 +100,7 @@ class BatchPatrol:
         self._next_flat: IntArray = model.patroller.next_pose.reshape(-1)  # [p * A + e]
         self._macro_width = int(rule.macro_table.shape[1])
         self._macro_flat: IntArray = rule.macro_table.reshape(-1)  # [s * L + k]
-        self._compiled: dict[str, PairMachine] = {}  # built on first use; a copy shares it
+        self._compiled: dict[str, object] = {}  # tables built on first use; a copy shares them
 
     @property
     def n_worlds(self) -> int:
@@ -214,17 +215,22 @@ class BatchPatrol:
         if state is None:
             self._advance_each(free, bins, traj)
         else:
-            self._pair_machine.run(self, state, free, bins, traj, interacts=self.interacts)
+            machine = self._pair_machine
+            table = self._compiled.get("pair_table")
+            if self._compiled.get("pair_table_of") is not free or not isinstance(table, np.ndarray):
+                table = machine.move_table(free)
+                self._compiled["pair_table_of"], self._compiled["pair_table"] = free, table
+            machine.run(self, state, free, bins, traj, interacts=self.interacts, table=table)
         return traj.transpose(2, 0, 1)
 
     @property
     def _pair_machine(self) -> PairMachine:
         """The compiled :class:`~mirl_env.pairstate.PairMachine`, built once and shared by copies."""
-        if "pair_machine" not in self._compiled:
-            self._compiled["pair_machine"] = PairMachine(
-                self.rule, self._profile_idx, self._profile_len, self.model.patroller.next_pose
-            )
-        return self._compiled["pair_machine"]
+        machine = self._compiled.get("pair_machine")
+        if not isinstance(machine, PairMachine):
+            machine = PairMachine(self.rule, self._profile_idx, self._profile_len, self.model.patroller.next_pose)
+            self._compiled["pair_machine"] = machine
+        return machine
 
     def _advance_each(self, free: IntArray, bins: IntArray, traj: IntArray) -> None:
         """:meth:`advance`'s steps with :meth:`step`'s own interaction bookkeeping."""
@@ -255,14 +261,18 @@ class BatchPatrol:
         N, P = pi.shape
         sampler = self._sampler
         cuts = np.unique(sampler.thresholds[np.isfinite(sampler.thresholds)])  # (Z - 1,)
-        Z = len(cuts) + 1
-        # bin z holds the uniforms in [cuts[z - 1], cuts[z]); the sampler's outcome index is
-        # the number of a row's thresholds at or below u, the same for the whole bin
-        low = np.concatenate([[-np.inf], cuts])  # (Z,)
-        outcome = (sampler.thresholds[:, None, :] <= low[None, :, None]).sum(axis=2)  # (A, Z)
-        executed = sampler.order[pi[:, :, None], outcome[pi]]  # (N, P, Z)
-        moves = np.full((N, P + 1, Z), -1, dtype=np.int64)
-        moves[:, 1:] = self.model.patroller.next_pose[np.arange(P)[None, :, None], executed]
+        key = pi.tobytes()
+        if self._compiled.get("free_moves_of") != key:  # the last policies' table is kept
+            Z = len(cuts) + 1
+            # bin z holds the uniforms in [cuts[z - 1], cuts[z]); the sampler's outcome index is
+            # the number of a row's thresholds at or below u, the same for the whole bin
+            low = np.concatenate([[-np.inf], cuts])  # (Z,)
+            outcome = (sampler.thresholds[:, None, :] <= low[None, :, None]).sum(axis=2)  # (A, Z)
+            executed = sampler.order[pi[:, :, None], outcome[pi]]  # (N, P, Z)
+            table = np.full((N, P + 1, Z), -1, dtype=np.int64)
+            table[:, 1:] = self.model.patroller.next_pose[np.arange(P)[None, :, None], executed]
+            self._compiled["free_moves_of"], self._compiled["free_moves"] = key, table
+        moves = cast(IntArray, self._compiled["free_moves"])
         ut = u.transpose(0, 2, 1)
         bins = np.zeros(ut.shape, dtype=np.int64)
         for k, cut in enumerate(cuts):  # the bin: the number of cuts at or below u

@@ -104,6 +104,22 @@ class PairMachine:
             partners = rule.partners.tocoo()
             self._pairs[np.asarray(partners.row, dtype=np.int64) * P + partners.col] = True
         self._n_poses = P
+        # the move table by pair class: a class per distinct (class of patroller 0, class of
+        # patroller 1); states S .. 2S - 1 are the same states in a world that triggered
+        # during a run (whose macro strategy and length are then its profile's)
+        self._classes, pair_class = np.unique(self.move_class.T, axis=0, return_inverse=True)  # (K, 2), (S,)
+        self._pair_class = np.tile(np.asarray(pair_class, dtype=np.int64).reshape(-1), 2)  # (2S,)
+        self._following = np.concatenate([self.next, self.next + n_states])
+        self._eligible = np.zeros(2 * n_states, dtype=bool)
+        self._eligible[[self.FREE, self.FREE + n_states]] = True
+
+    def move_table(self, free_moves: IntArray) -> IntArray:
+        """The flat move table of :meth:`run` for the free moves ``moves[n, p + 1, z]``, (2, P
+        + 1, Z): a block ``[c, n, p + 1, z]`` per pair class c, of the free or macro moves."""
+        Z = free_moves.shape[2]
+        macro = np.broadcast_to(self._macro_moves[:, :, :, None], (*self._macro_moves.shape, Z))  # [a, n, p + 1, z]
+        by_class = np.concatenate([free_moves[None], macro])  # [1 + a or 0, n, p + 1, z]
+        return by_class[self._classes, np.arange(2)[None, :]].reshape(-1)
 
     def states(self, worlds: PairWorlds, *, interacts: bool) -> IntArray | None:
         """``state[b]``, (B,): each world's state, or None if some world is in no state of
@@ -142,6 +158,7 @@ class PairMachine:
         traj: IntArray,
         *,
         interacts: bool,
+        table: IntArray | None = None,
     ) -> None:
         """Step the worlds ``len(bins)`` steps and leave them after the last one.
 
@@ -151,24 +168,15 @@ class PairMachine:
                 free step from pose p with a uniform in bin z (row 0: the inactive -1).
             bins: ``z[i, n, b]``, (steps, 2, B): the bin of world b's draw at step i.
             traj: ``traj[i, n, b]``, (steps + 1, 2, B): filled from index 1 with the poses.
+            table: :meth:`move_table` of ``free_moves``, if already built.
         """
         P, Z = self._n_poses, free_moves.shape[2]
         S = len(self.next)
-        # the move table by pair class: a class per distinct (class of patroller 0, class of
-        # patroller 1), each a block moves[c, n, p + 1, z] of the free or macro moves
-        classes, pair_class = np.unique(self.move_class.T, axis=0, return_inverse=True)  # (K, 2), (S,)
-        macro = np.broadcast_to(self._macro_moves[:, :, :, None], (*self._macro_moves.shape, Z))  # [a, n, p + 1, z]
-        by_class = np.concatenate([free_moves[None], macro])  # [1 + a or 0, n, p + 1, z]
-        moves = by_class[classes, np.arange(2)[None, :]].reshape(-1)  # [(c * 2 + n) (P + 1) + p + 1] Z + z
-        block = 2 * (P + 1) * Z
-        # states S .. 2S - 1 are the same states in a world that triggered during this run
-        # (whose macro strategy and length are then its profile's)
-        shift = np.tile(np.asarray(pair_class, dtype=np.int64).reshape(-1) * block, 2)  # (2S,)
-        following = np.concatenate([self.next, self.next + S])
-        eligible = np.zeros(2 * S, dtype=bool)
-        eligible[[self.FREE, self.FREE + S]] = True
+        moves = self.move_table(free_moves) if table is None else table
+        shift = self._pair_class * (2 * (P + 1) * Z)  # (2S,): the state's block of the table
+        following, eligible = self._following, self._eligible
         start = self.start[worlds.profile] + S  # (B,) the state each world's trigger enters
-        zbase = bins + ((np.arange(2) * (P + 1) + 1) * Z)[None, :, None]  # (steps, 2, B): index less pose Z and class
+        zbase = bins + ((np.arange(2) * (P + 1) + 1) * Z)[None, :, None]  # (steps, 2, B): index less pose Z and block
         state = state.copy()
         cur = traj[0]
         out = [cur]
