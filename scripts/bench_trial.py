@@ -1,55 +1,48 @@
-"""Timing of whole penetration trials: the reacting subject beside the route planner, in one run, on one core.
+"""Whole penetration trials and single fits, timed beside an older commit in the same run.
 
-    .venv/bin/python scripts/bench_trial.py [--repeats 5] [--configs hallway-v2 office-v2]
-                                            [--settings 1.0:100 0.14:50] [--json]
+    .venv/bin/python scripts/bench_trial.py [--baseline 47ebb48] [--configs hallway-v2 office-v2]
+        [--methods known-policy mirl-interaction mirl-em] [--settings 0.14:50 0.14:200]
+        [--seeds 0 1] [--learners mirl mirl-interaction mirl-em] [--fit-seeds 0 1 2 3 4] [--json]
 
-For each config, method (known-policy, mirl-interaction), planner (``react``, the default
-reacting subject, and ``routes``, the route planner it replaced as the default) and
-setting ``observability:observe_steps``, it runs ``run_trial`` on seeds 0..repeats-1 and
-reports the median of the whole trial's time (``timings["total_s"]``: observe, learn,
-re-plan, go) with its learn / plan split, the outcomes, and react's time over routes'.
-The two planners face the same episodes (the same seeds) in the same run.
+For each config, setting ``observability:observe_steps`` and method, every seed's trial
+(``run_trial``, the default reacting subject) runs once with this checkout and once with
+``--baseline`` (checked out with ``git worktree add --detach`` into a temporary directory,
+removed at the end), each case in a fresh process of its own that first runs one untimed
+trial (seed 10,000) so that compiling the world is not counted; the two alternate case
+by case, so load on the machine falls on both. It prints each case's seconds (the trial's
+``timings["total_s"]``: observe, learn, re-plan, go; and its learn / plan split) beside
+the baseline's, their ratio, whether the outcome is the same, and the sum over all cases
+with its ratio per setting. Then each learner's single fit (``learn`` on what L sees from
+S in the first ``observe_steps`` steps, :func:`watch_from_start`) on the fit seeds:
+median seconds, now and then.
 
-Then, for each learner (``--learners``: maxent, mirl, mirl-interaction, mirl-em) and
-setting, the median wall time of one fit: ``learn`` on what L sees from S in the first
-``observe_steps`` steps of the same seeds (:func:`mirl_learn.learners.observations.watch_from_start`),
-the fit a trial makes when it first decides (a trial that waits refits every
-``relearn_every`` steps on its longer record, so its ``learn s`` may hold several fits).
+Every process runs on one core: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and
+``MKL_NUM_THREADS`` are 1. ``--baseline none`` times this checkout alone.
 
-Everything runs on one core: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and
-``MKL_NUM_THREADS`` are set to 1 before numpy is first imported.
-
-Targets: a reacting trial in at most 2 s median on the hallway and 5 s on the office, for
-known-policy and mirl-interaction; a mirl-em fit in at most 1 s on the hallway.
+Targets (printed with the result): the sum of the trials of each setting at least 8x
+cheaper than at 47ebb48, and every office fit at most 0.3 s median.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
-# One core: must happen before numpy (imported by mirl_env and mirl_learn) is loaded.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import statistics  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from collections import Counter  # noqa: E402
-
-from mirl_env.world import resolve_config, world_model  # noqa: E402
-from mirl_learn.learners.observations import watch_from_start  # noqa: E402
-from mirl_learn.subject.methods import get_method  # noqa: E402
-from mirl_learn.subject.trial import run_trial  # noqa: E402
-
-METHODS = ("known-policy", "mirl-interaction")
-LEARNERS = ("maxent", "mirl", "mirl-interaction", "mirl-em")
-#: The most one mirl-em fit may take on the hallway, median seconds.
-FIT_TARGET = 1.0
-PLANNERS = ("react", "routes")
-#: The most a reacting trial may take, median seconds, by map.
-TARGETS = {"hallway": 2.0, "office": 5.0}
+ROOT = Path(__file__).resolve().parents[1]
+#: The trial-cost target: the sum of a setting's trials at least this many times cheaper.
+SPEEDUP_TARGET = 8.0
+#: The most an office fit may take, median seconds.
+OFFICE_FIT_TARGET = 0.3
+ONE_CORE = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def _setting(text: str) -> tuple[float, int]:
@@ -57,112 +50,208 @@ def _setting(text: str) -> tuple[float, int]:
         obs, steps = text.split(":")
         return float(obs), int(steps)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 1.0:100, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 0.14:50, got {text!r}") from None
 
 
-def bench(config: str, method: str, planner: str, obs: float, steps: int, seeds: range) -> dict:
-    trials = [
-        run_trial(config, method, observability=obs, observe_steps=steps, seed=s, agent_options={"planner": planner})
-        for s in seeds
-    ]
-    return {
-        "config": config,
-        "method": method,
-        "planner": planner,
-        "observability": obs,
-        "observe_steps": steps,
-        "total_s": statistics.median(t.timings["total_s"] for t in trials),
-        "learn_s": statistics.median(t.timings["learn_s"] for t in trials),
-        "plan_s": statistics.median(t.timings["plan_s"] for t in trials),
-        "outcomes": dict(Counter(t.outcome for t in trials)),
-    }
+# -- the worker: runs in a process whose mirl is the checkout under test ---------------------------------------
 
 
-def bench_fit(config: str, method: str, obs: float, steps: int, seeds: range) -> dict:
-    """Median wall time of one ``learn`` of ``method`` on L's first ``steps`` steps at S."""
+def _imports() -> tuple[Any, Any, Any, Any, Any]:
+    """``run_trial``, ``watch_from_start``, ``get_method``, ``resolve_config``, ``world_model`` from
+    whichever layout the checkout on ``sys.path`` has (subpackages, or the flat one of before)."""
+    from mirl_env.world import resolve_config, world_model
+
+    try:
+        from mirl_learn.learners.observations import watch_from_start
+        from mirl_learn.subject.methods import get_method
+        from mirl_learn.subject.trial import run_trial
+    except ImportError:  # the flat layout
+        from mirl_learn.methods import get_method  # type: ignore[no-redef]
+        from mirl_learn.observations import watch_from_start  # type: ignore[no-redef]
+        from mirl_learn.trial import run_trial  # type: ignore[no-redef]
+    return run_trial, watch_from_start, get_method, resolve_config, world_model
+
+
+def worker(job: dict[str, Any]) -> dict[str, Any]:
+    """Run one case: ``{"kind": "trial"|"fit", "config", "method", "obs", "steps", "seeds"}``."""
+    import time
+
+    run_trial, watch_from_start, get_method, resolve_config, world_model = _imports()
+    config, method, obs, steps = job["config"], job["method"], job["obs"], job["steps"]
+    if job["kind"] == "trial":
+        run_trial(config, method, observability=obs, observe_steps=steps, seed=10_000)
+        out = []
+        for s in job["seeds"]:
+            r = run_trial(config, method, observability=obs, observe_steps=steps, seed=s)
+            out.append({"seed": s, "outcome": r.outcome} | {k: r.timings[k] for k in ("total_s", "learn_s", "plan_s")})
+        return {"trials": out}
     model = world_model(resolve_config(config=config))
     learner = get_method(method)
+    learner.learn(model, watch_from_start(model, obs, steps, 10_000))
     seconds = []
-    for s in seeds:
+    for s in job["seeds"]:
         watched = watch_from_start(model, obs, steps, s)
         t0 = time.perf_counter()
-        learner.learn(model, watched)  # type: ignore[attr-defined]
+        learner.learn(model, watched)
         seconds.append(time.perf_counter() - t0)
-    return {
-        "config": config,
-        "method": method,
-        "observability": obs,
-        "observe_steps": steps,
-        "fit_s": statistics.median(seconds),
-        "max_fit_s": max(seconds),
-    }
+    return {"fits": seconds}
 
 
-def main() -> int:
+# -- the driver ---------------------------------------------------------------------------------------------------
+
+
+def run_case(checkout: Path, job: dict[str, Any]) -> dict[str, Any]:
+    env = os.environ | ONE_CORE | {"PYTHONPATH": str(checkout), "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(job)],
+        env=env,
+        cwd=checkout,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_trial: a case failed in {checkout}: {job}\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def checkout_baseline(commit: str, into: Path) -> Path:
+    where = into / "baseline"
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), commit], check=True, capture_output=True
+    )
+    return where
+
+
+def remove_baseline(where: Path) -> None:
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(where)], check=False, capture_output=True
+    )
+
+
+def _ratio(old: float | None, new: float) -> str:
+    return "" if old is None else f"{old / max(new, 1e-9):7.1f}x"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5, help="seeds per point (0..repeats-1)")
+    parser.add_argument("--baseline", default="47ebb48", help="commit to time beside this checkout, or 'none'")
     parser.add_argument("--configs", nargs="+", default=["hallway-v2", "office-v2"])
-    parser.add_argument("--settings", nargs="+", type=_setting, default=[(1.0, 100), (0.14, 50)])
-    parser.add_argument("--learners", nargs="*", default=list(LEARNERS), help="methods whose single fit is timed")
-    parser.add_argument("--no-trials", action="store_true", help="time only the fits")
+    parser.add_argument("--methods", nargs="*", default=["known-policy", "mirl-interaction", "mirl-em"])
+    parser.add_argument("--settings", nargs="+", type=_setting, default=[(0.14, 50), (0.14, 200)])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    parser.add_argument("--learners", nargs="*", default=["mirl", "mirl-interaction", "mirl-em"])
+    parser.add_argument("--fit-seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--json", action="store_true")
-    args = parser.parse_args()
-    if args.repeats < 1:
-        parser.error("--repeats must be at least 1")
-    rows = []
-    if not args.json and not args.no_trials:
-        print(
-            f"{'config':11s} {'method':17s} {'obs':>5s} {'steps':>5s}  {'planner':7s} {'total s':>8s}"
-            f" {'learn s':>8s} {'plan s':>7s} {'react/routes':>12s}  outcomes"
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker is not None:
+        print(json.dumps(worker(json.loads(args.worker))))
+        return 0
+    tmp = Path(tempfile.mkdtemp(prefix="mirl-bench-"))
+    base = None if args.baseline == "none" else checkout_baseline(args.baseline, tmp)
+    rows: list[dict[str, Any]] = []
+    fits: list[dict[str, Any]] = []
+    say = (lambda *a, **k: None) if args.json else print
+    try:
+        say(f"trials: seconds now, at {args.baseline}, and then / now (one core; medians where several)")
+        say(
+            f"{'config':11s} {'method':17s} {'setting':>8s} {'seed':>4s} {'now s':>7s} {'learn':>6s} {'plan':>6s} {'then s':>7s} {'ratio':>8s}  outcome"
         )
-    for config in args.configs if not args.no_trials else []:
-        for method in METHODS:
-            for obs, steps in args.settings:
-                pair = {p: bench(config, method, p, obs, steps, range(args.repeats)) for p in PLANNERS}
-                ratio = pair["react"]["total_s"] / max(pair["routes"]["total_s"], 1e-9)
-                for p in PLANNERS:
-                    r = pair[p] | {"react_over_routes": ratio}
-                    rows.append(r)
-                    if not args.json:
-                        outcomes = " ".join(f"{k}:{v}" for k, v in sorted(r["outcomes"].items()))
-                        shown = f"{ratio:12.2f}" if p == "react" else " " * 12
-                        print(
-                            f"{config:11s} {method:17s} {obs:5.2f} {steps:5d}  {p:7s} {r['total_s']:8.2f}"
-                            f" {r['learn_s']:8.2f} {r['plan_s']:7.2f} {shown}  {outcomes}",
+        for obs, steps in args.settings:
+            for config in args.configs:
+                for method in args.methods:
+                    job = {
+                        "kind": "trial",
+                        "config": config,
+                        "method": method,
+                        "obs": obs,
+                        "steps": steps,
+                        "seeds": args.seeds,
+                    }
+                    now = run_case(ROOT, job)["trials"]
+                    then = run_case(base, job)["trials"] if base else [None] * len(now)
+                    for a, b in zip(now, then, strict=True):
+                        row = {"config": config, "method": method, "observability": obs, "observe_steps": steps} | {
+                            "seed": a["seed"],
+                            "now": a,
+                            "then": b,
+                        }
+                        rows.append(row)
+                        same = "" if b is None else ("same" if a["outcome"] == b["outcome"] else f"was {b['outcome']}")
+                        say(
+                            f"{config:11s} {method:17s} {obs:4.2f}:{steps:<3d} {a['seed']:4d} {a['total_s']:7.2f} {a['learn_s']:6.2f}"
+                            f" {a['plan_s']:6.2f} {'' if b is None else format(b['total_s'], '7.2f'):>7s} "
+                            f"{_ratio(None if b is None else b['total_s'], a['total_s']):>8s}  {a['outcome']} {same}",
                             flush=True,
                         )
-    fits = []
-    if not args.json and args.learners:
-        print(f"\n{'config':11s} {'learner':17s} {'obs':>5s} {'steps':>5s}  {'fit s':>6s} {'max s':>6s}")
-    for config in args.configs:
-        for method in args.learners:
-            for obs, steps in args.settings:
-                f = bench_fit(config, method, obs, steps, range(args.repeats))
-                fits.append(f)
-                if not args.json:
-                    print(
-                        f"{config:11s} {method:17s} {obs:5.2f} {steps:5d}  {f['fit_s']:6.2f} {f['max_fit_s']:6.2f}",
+        sums = {}
+        for obs, steps in args.settings:
+            sel = [r for r in rows if (r["observability"], r["observe_steps"]) == (obs, steps)]
+            now_s = sum(r["now"]["total_s"] for r in sel)
+            then_s = sum(r["then"]["total_s"] for r in sel) if base else None
+            sums[f"{obs}:{steps}"] = {"now_s": now_s, "then_s": then_s, "trials": len(sel)}
+            say(
+                f"sum of {len(sel)} trials at {obs}:{steps}: now {now_s:.2f} s"
+                + (
+                    ""
+                    if then_s is None
+                    else f", then {then_s:.2f} s, {then_s / now_s:.1f}x cheaper (target {SPEEDUP_TARGET:g}x)"
+                )
+            )
+        if args.learners:
+            say(f"\nfits: median seconds over seeds {args.fit_seeds}")
+            say(f"{'config':11s} {'learner':17s} {'setting':>8s} {'now s':>7s} {'then s':>7s} {'ratio':>8s}")
+        for obs, steps in args.settings:
+            for config in args.configs:
+                for method in args.learners:
+                    job = {
+                        "kind": "fit",
+                        "config": config,
+                        "method": method,
+                        "obs": obs,
+                        "steps": steps,
+                        "seeds": args.fit_seeds,
+                    }
+                    now_f = statistics.median(run_case(ROOT, job)["fits"])
+                    then_f = statistics.median(run_case(base, job)["fits"]) if base else None
+                    fits.append(
+                        {
+                            "config": config,
+                            "method": method,
+                            "observability": obs,
+                            "observe_steps": steps,
+                            "now_s": now_f,
+                            "then_s": then_f,
+                        }
+                    )
+                    say(
+                        f"{config:11s} {method:17s} {obs:4.2f}:{steps:<3d} {now_f:7.3f} {'' if then_f is None else format(then_f, '7.3f'):>7s} {_ratio(then_f, now_f):>8s}",
                         flush=True,
                     )
-    misses = []
-    for f in fits:
-        if f["method"] == "mirl-em" and f["config"].startswith("hallway") and f["fit_s"] > FIT_TARGET:
-            misses.append(f"{f['config']} mirl-em fit {f['observability']}:{f['observe_steps']} {f['fit_s']:.2f} s")
-    for r in rows:
-        target = next((v for k, v in TARGETS.items() if r["config"].startswith(k)), None)
-        if r["planner"] == "react" and target is not None and r["total_s"] > target:
-            misses.append(f"{r['config']} {r['method']} {r['observability']}:{r['observe_steps']} {r['total_s']:.2f} s")
-    if args.json:
-        print(
-            json.dumps({"args": vars(args), "rows": rows, "fits": fits, "targets": TARGETS, "fit_target": FIT_TARGET})
+        slow = [f for f in fits if f["config"].startswith("office") and f["now_s"] > OFFICE_FIT_TARGET]
+        say(
+            f"office fits over {OFFICE_FIT_TARGET} s median: "
+            + (
+                ", ".join(f"{f['method']} {f['observability']}:{f['observe_steps']} {f['now_s']:.2f} s" for f in slow)
+                or "none"
+            )
         )
-    else:
-        print(
-            f"\n(medians over seeds 0..{args.repeats - 1}; one thread) targets for react: "
-            + ", ".join(f"{k} <= {v:g} s" for k, v in TARGETS.items())
-            + f"; a mirl-em fit on the hallway <= {FIT_TARGET:g} s"
-        )
-        print("over target: " + ("; ".join(misses) if misses else "none"))
+        if args.json:
+            print(
+                json.dumps(
+                    {
+                        "args": {k: v for k, v in vars(args).items() if k != "worker"},
+                        "trials": rows,
+                        "sums": sums,
+                        "fits": fits,
+                    }
+                )
+            )
+    finally:
+        if base is not None:
+            remove_baseline(base)
+        shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 

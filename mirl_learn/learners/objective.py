@@ -18,7 +18,7 @@ from mirl_learn.learners.chains import SightingCheck
 from mirl_learn.learners.maxent import maxent_irl
 from mirl_learn.learners.mdp import patroller_mdp
 from mirl_learn.learners.observations import Observations, identifiable_actions
-from mirl_learn.learners.solvers import policy_iteration, state_visitation
+from mirl_learn.learners.solvers import deterministic_visitation, policy_iteration
 
 __all__ = ["PatrollerTerms", "StarObjective", "explains_better", "initial_weights", "unit", "unit_or"]
 
@@ -74,16 +74,20 @@ class PatrollerTerms:
 
     def exact_expected(self, pi: npt.NDArray[np.int64]) -> FloatArray:
         """Expected seen features over the window, from the first sighting (Eq. 8)."""
-        if self.first is None:
-            return np.zeros(self.model.phi.shape[2])
+        return self.expected_many(pi[None])[0]
+
+    def expected_many(self, pis: npt.NDArray[np.int64]) -> FloatArray:
+        """:meth:`exact_expected` of each policy ``pis[b]`` (B, P): (B, K), in one forward
+        pass for all of them (:func:`deterministic_visitation`, the same bits as one at a time)."""
+        K = self.model.phi.shape[2]
+        if self.first is None or self.n_steps - self.first[1] <= 0 or not len(pis):
+            return np.zeros((len(pis), K))
         pose, t = self.first
-        H = self.n_steps - t
-        if H <= 0:
-            return np.zeros(self.model.phi.shape[2])
         p0 = np.zeros(self.mdp.n_states)
         p0[pose] = 1.0
-        mu = state_visitation(self.mdp, pi, horizon=H, p0=p0).sum(axis=0)
-        return mu @ self.f_obs[np.arange(len(pi)), pi]
+        mu = deterministic_visitation(self.mdp, pis, horizon=self.n_steps - t, p0=p0, total=True)
+        rows = np.arange(pis.shape[1])
+        return np.array([mu[b] @ self.f_obs[rows, pi] for b, pi in enumerate(pis)])
 
 
 def unit(x: FloatArray) -> FloatArray | None:
@@ -129,6 +133,24 @@ class StarObjective:
 
     def __call__(self, x: FloatArray) -> float:
         return self.terms(x)[0]
+
+    def many(self, xs: FloatArray) -> FloatArray:
+        """``f`` at each row of ``xs`` (B, K): (B,), the same values as calling it on each
+        row in turn (the greedy policies are solved in that order, each warm-started from
+        the one before, and their visitations then computed in one pass)."""
+        p = self.patroller
+        values = np.full(len(xs), 1e12)
+        solved = []
+        for i, x in enumerate(xs):
+            th = unit(x)
+            if th is not None:
+                solved.append((i, *p.solve(th)))
+        if solved:
+            expected = p.expected_many(np.array([pi for _, pi, _ in solved]))
+            for (i, _, qv), e in zip(solved, expected, strict=True):
+                diff = p.feature_residual(e)
+                values[i] = float(np.sqrt(qv[0] ** 2 + diff @ diff))
+        return values
 
     def terms(self, x: FloatArray) -> tuple[float, float, FloatArray, npt.NDArray[np.int64]]:
         """``(f, z_5, z_8 (K,), greedy policy (P,))`` at ``x``."""

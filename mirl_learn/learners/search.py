@@ -27,9 +27,20 @@ SCREEN_SAMPLES = 128
 
 def screen(f: Callable[[FloatArray], float], x0: FloatArray, points: FloatArray) -> tuple[FloatArray, float]:
     """The best of ``x0`` and ``points`` (rows) by ``f``: ``(x, f(x))``; ``x0`` is kept
-    unless a point is better by Nelder-Mead's tolerance (1e-3, relative)."""
-    best_x, best_f = np.asarray(x0, dtype=np.float64), float(f(x0))
-    values = np.array([f(x) for x in points])
+    unless a point is better by Nelder-Mead's tolerance (1e-3, relative). An ``f`` with a
+    ``many`` method (:class:`~mirl_learn.learners.objective.StarObjective`) is evaluated on
+    ``x0`` and the points in one call, which must give what calling ``f`` on each in turn does."""
+    many = getattr(f, "many", None)
+    if many is not None:
+        both = many(
+            np.vstack(
+                [np.asarray(x0, dtype=np.float64)[None], np.asarray(points, dtype=np.float64).reshape(-1, len(x0))]
+            )
+        )
+        best_x, best_f, values = np.asarray(x0, dtype=np.float64), float(both[0]), np.asarray(both[1:])
+    else:
+        best_x, best_f = np.asarray(x0, dtype=np.float64), float(f(x0))
+        values = np.array([f(x) for x in points])
     if len(values):
         j = int(np.argmin(values))
         if values[j] < best_f - 1e-3 * max(1.0, abs(best_f)):

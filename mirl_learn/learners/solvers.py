@@ -24,10 +24,20 @@ try:  # scipy's own CSR kernel, the one ``csr_matrix @ vector`` calls (private: 
     from scipy.sparse._sparsetools import csr_matvec as _SCIPY_CSR_MATVEC
 except ImportError:  # pragma: no cover - a scipy without it: the public operator
     _SCIPY_CSR_MATVEC = None
+try:  # scipy's kernels behind ``csr[rows]`` and ``csr.tocsc()`` (private: see _deterministic_system)
+    from scipy.sparse._sparsetools import csr_row_index as _ROW_INDEX
+    from scipy.sparse._sparsetools import csr_tocsc as _TOCSC
+except ImportError:  # pragma: no cover - a scipy without them: the public operators
+    _ROW_INDEX = _TOCSC = None
+try:  # SuperLU's driver, the one ``spsolve`` calls (private: see _csc_solve)
+    from scipy.sparse.linalg._dsolve._superlu import gssv as _GSSV
+except ImportError:  # pragma: no cover - a scipy without it: spsolve
+    _GSSV = None
 
 __all__ = [
     "NEWTON_MAX_STATES",
     "SoftVI",
+    "deterministic_visitation",
     "greedy_policy",
     "policy_evaluation",
     "policy_iteration",
@@ -164,19 +174,100 @@ def _policy_matrix(mdp: TabularMDP, pi_sa: FloatArray) -> sp.csr_matrix:
     return (Pi @ mdp.T).tocsr()
 
 
+def _action_rows(mdp: TabularMDP, gamma: float) -> tuple[sp.csr_matrix, npt.NDArray[np.int64]]:
+    """``G``, CSR (S*A, S): row ``s*A + a`` is row ``s`` of ``I - gamma P`` for a policy
+    that takes ``a`` in ``s`` (``1 - gamma t`` on the diagonal, ``-(gamma t)`` elsewhere, the
+    zeros of T dropped, columns sorted), and each row's length; cached with T's layouts."""
+    cache = mdp._layouts
+    key = f"action_rows {gamma!r}"
+    if key not in cache:
+        S, A = mdp.n_states, mdp.n_actions
+        T = mdp.T.copy()
+        T.sum_duplicates()  # as the sparse product sums a row's repeated columns
+        T = T.tocoo()
+        keep = T.data != 0.0
+        row, col, t = T.row[keep].astype(np.int64), T.col[keep].astype(np.int64), T.data[keep]
+        state = row // A
+        on_diag = col == state
+        # every (s*A + a, s) once: the diagonal of a row without a self-transition is 1
+        diag = np.ones(S * A)
+        diag[row[on_diag]] = 1.0 - gamma * t[on_diag]
+        r = np.concatenate([row[~on_diag], np.arange(S * A, dtype=np.int64)])
+        c = np.concatenate([col[~on_diag], np.repeat(np.arange(S, dtype=np.int64), A)])
+        v = np.concatenate([-(gamma * t[~on_diag]), diag])
+        G = sp.csr_matrix((v, (r, c)), shape=(S * A, S))
+        G.sum_duplicates()  # sorts each row's columns; each (row, column) is there once
+        G.indices = G.indices.astype(np.int32)
+        G.indptr = G.indptr.astype(np.int32)
+        cache[key] = (G, np.diff(G.indptr).astype(np.int64))
+    return cache[key]
+
+
+def _deterministic_system(
+    mdp: TabularMDP, pi: npt.NDArray[np.int64], gamma: float
+) -> tuple[FloatArray, npt.NDArray[np.intc], npt.NDArray[np.intc]]:
+    """``I - gamma P_pi`` for a deterministic policy ``pi[s]`` (S,), as the CSC arrays
+    ``(data, indices, indptr)`` of an (S, S) matrix: the rows ``s*A + pi[s]`` of
+    :func:`_action_rows`, gathered and converted by scipy's CSR kernels.
+
+    The same matrix, to the bit and in the same canonical layout (sorted row indices, no
+    explicit zeros), as ``(sp.identity(S) - gamma * _policy_matrix(mdp, one_hot)).tocsc()``:
+    the sparse product of a one-hot policy adds ``0 * t`` and ``1 * t`` (so the entry is
+    ``t``) and drops the sums that are zero; the difference stores ``1 - gamma t`` on the
+    diagonal and ``0 - gamma t = -(gamma t)`` elsewhere. So the sparse LU solve that
+    follows takes the same input and gives the same values, without scipy's product,
+    difference and format checks (most of an evaluation's time at a few hundred states).
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    G, lengths = _action_rows(mdp, gamma)
+    rows = np.arange(S, dtype=np.int64) * A + pi
+    if _ROW_INDEX is None or _TOCSC is None:
+        M = G[rows].tocsc()
+        return M.data, M.indices.astype(np.intc), M.indptr.astype(np.intc)
+    Bp = np.zeros(S + 1, dtype=np.int32)
+    np.cumsum(lengths[rows], out=Bp[1:])
+    nnz = int(Bp[-1])
+    Bj, Bx = np.empty(nnz, dtype=np.int32), np.empty(nnz)
+    _ROW_INDEX(S, rows.astype(np.int32), G.indptr, G.indices, G.data, Bj, Bx)
+    indptr, indices, data = np.empty(S + 1, dtype=np.intc), np.empty(nnz, dtype=np.intc), np.empty(nnz)
+    _TOCSC(S, S, Bp, Bj, Bx, indptr, indices, data)
+    return data, indices, indptr
+
+
+def _csc_solve(
+    data: FloatArray, indices: npt.NDArray[np.intc], indptr: npt.NDArray[np.intc], b: FloatArray
+) -> FloatArray:
+    """``x`` with ``M x = b`` for the square CSC matrix ``M`` of these arrays (canonical,
+    float64, ``intc`` indices): the call ``spla.spsolve(M, b)`` makes (SuperLU's ``gssv``,
+    its default column ordering), so the same bits, without building a scipy matrix."""
+    n = len(indptr) - 1
+    if _GSSV is None:
+        return np.asarray(spla.spsolve(sp.csc_matrix((data, indices, indptr), shape=(n, n)), b))
+    x, info = _GSSV(n, len(data), data, indices, indptr, np.array(b, dtype=np.float64), 1, options={"ColPerm": None})
+    if info != 0:
+        x.fill(np.nan)  # what spsolve returns for an exactly singular matrix (with a warning)
+    return np.asarray(x).ravel()
+
+
 def policy_evaluation(mdp: TabularMDP, pi: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Exact discounted values of a stationary policy: ``V[s]`` (S,) and ``Q[s, a]`` (S, A).
 
-    Solves ``(I - gamma P_pi) V = r_pi`` with a sparse direct solver.
+    Solves ``(I - gamma P_pi) V = r_pi`` with a sparse direct solver. A deterministic
+    policy's matrix is gathered from T's rows (:func:`_deterministic_system`, the same bits
+    as the sparse expression a stochastic policy's goes through).
     """
     gamma = _discount(mdp)
     S, A = mdp.n_states, mdp.n_actions
-    pi_sa = _as_stochastic(pi, S, A)
+    arr = np.asarray(pi)
+    pi_sa = _as_stochastic(arr, S, A)
     if pi_sa.ndim != 2:
         raise ValueError("policy_evaluation needs a stationary policy of shape (S,) or (S, A)")
     R = mdp.reward_sa
-    P = _policy_matrix(mdp, pi_sa)
-    V = spla.spsolve((sp.identity(S, format="csc") - gamma * P).tocsc(), (pi_sa * R).sum(axis=1))
+    r_pi = (pi_sa * R).sum(axis=1)
+    if arr.shape == (S,):
+        V = _csc_solve(*_deterministic_system(mdp, arr.astype(np.int64, copy=False), gamma), r_pi)
+    else:
+        V = spla.spsolve((sp.identity(S, format="csc") - gamma * _policy_matrix(mdp, pi_sa)).tocsc(), r_pi)
     Q = R + gamma * (mdp.T @ V).reshape(S, A)
     return np.asarray(V), Q
 
@@ -419,6 +510,57 @@ def _forward(matvec: Callable[[FloatArray, FloatArray], None], pi_as: npt.NDArra
     for t in range(H - 1):
         multiply(pi_as if stationary else pi_as[t], D[t], out=x)
         matvec(flat, D[t + 1])
+
+
+def deterministic_visitation(
+    mdp: TabularMDP, pis: npt.ArrayLike, *, horizon: int, p0: npt.ArrayLike, total: bool = False
+) -> FloatArray:
+    """State visitation of ``B`` deterministic stationary policies at once: ``D[t, b, s]``
+    (H, B, S) for ``pis[b, s]`` (B, S) action indices, each from ``p0`` (S,); with
+    ``total``, only its sum over time, ``mu[b, s]`` (B, S), in memory for two steps.
+
+    ``D[:, b]`` is, to the bit, ``state_visitation(mdp, pis[b], horizon=H, p0=p0)`` (and
+    ``mu[b]`` its ``.sum(axis=0)``, which adds the steps in order): the
+    one-hot policy's forward pass adds ``t * (1.0 * D[s])`` for the chosen action and
+    ``t * 0.0 = 0.0`` for the others, in the order of ``T_action_major.T``'s rows. Here the
+    zero terms are left out and the others kept in that order, in one block-diagonal CSR
+    matrix of the ``B`` policies' transposed transitions, so one sparse product a step
+    serves every policy, over a fifth of the entries (at five actions).
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    P = np.asarray(pis, dtype=np.int64)
+    if P.ndim != 2 or P.shape[1] != S or (P.size and (P.min() < 0 or P.max() >= A)):
+        raise ValueError(f"pis must be (B, {S}) action indices in 0..{A - 1}, got shape {P.shape}")
+    start = np.asarray(p0, dtype=np.float64)
+    if start.shape != (S,):
+        raise ValueError(f"p0 has shape {start.shape}; expected ({S},)")
+    H, B = int(horizon), P.shape[0]
+    if H < 1:
+        raise ValueError(f"horizon must be a positive integer, got {horizon}")
+    TT = mdp.T_action_major_transpose  # (S, A*S): column a*S + s
+    row = np.repeat(np.arange(S, dtype=np.int64), np.diff(TT.indptr))
+    state, action = TT.indices % S, TT.indices // S
+    keep = P[:, state] == action  # (B, nnz): the chosen action's entries, in TT's order
+    b, j = np.nonzero(keep)  # sorted by block, then by TT's entry: CSR order of row b*S + row
+    counts = np.bincount(b * S + row[j], minlength=B * S)
+    indptr = np.zeros(B * S + 1, dtype=TT.indptr.dtype)
+    np.cumsum(counts, out=indptr[1:])
+    M = sp.csr_matrix((B * S, B * S))
+    M.data, M.indices, M.indptr = TT.data[j], (b * S + state[j]).astype(TT.indices.dtype), indptr
+    matvec = csr_matvec(M)
+    if total:
+        cur, nxt = np.tile(start, B), np.empty(B * S)
+        mu = cur.copy()
+        for _ in range(H - 1):
+            matvec(cur, nxt)
+            mu += nxt
+            cur, nxt = nxt, cur
+        return mu.reshape(B, S)
+    D = np.empty((H, B * S))
+    D[0] = np.tile(start, B)
+    for t in range(H - 1):
+        matvec(D[t], D[t + 1])
+    return D.reshape(H, B, S)
 
 
 def state_action_visitation(
