@@ -45,14 +45,6 @@ OFFICE_FIT_TARGET = 0.3
 ONE_CORE = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def _setting(text: str) -> tuple[float, int]:
-    try:
-        obs, steps = text.split(":")
-        return float(obs), int(steps)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected OBSERVABILITY:STEPS such as 0.14:50, got {text!r}") from None
-
-
 # -- the worker: runs in a process whose mirl is the checkout under test ---------------------------------------
 
 
@@ -134,11 +126,13 @@ def _ratio(old: float | None, new: float) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from mirl_learn.cli.types import observation_setting  # here: a worker may run an older checkout
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--baseline", default="47ebb48", help="commit to time beside this checkout, or 'none'")
     parser.add_argument("--configs", nargs="+", default=["hallway-v2", "office-v2"])
     parser.add_argument("--methods", nargs="*", default=["known-policy", "mirl-interaction", "mirl-em"])
-    parser.add_argument("--settings", nargs="+", type=_setting, default=[(0.14, 50), (0.14, 200)])
+    parser.add_argument("--settings", nargs="+", type=observation_setting, default=[(0.14, 50), (0.14, 200)])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--learners", nargs="*", default=["mirl", "mirl-interaction", "mirl-em"])
     parser.add_argument("--fit-seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
