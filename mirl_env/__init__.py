@@ -14,19 +14,51 @@ unchanged (Gymnasium notes that an older version is out of date when it is made)
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import gymnasium
 import pettingzoo
 
-from mirl_env.batch import BatchPatrol
-from mirl_env.config import ConfigError, EnvConfig, UnknownOptionError, load_config
-from mirl_env.constants import Action, Heading
-from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, ResetNeeded, env, parallel_env
-from mirl_env.interaction import InteractionRule
-from mirl_env.maps import GridMap, MapError, load_map, office_floor
-from mirl_env.model import NoiseSampler
-from mirl_env.world import PatrolWorld, WorldModel, world_model
+if TYPE_CHECKING:  # what the names below load, for type checkers and editors
+    from mirl_env.batch import BatchPatrol
+    from mirl_env.config import EnvConfig, load_config
+    from mirl_env.constants import Action, Heading
+    from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, ResetNeeded, env, parallel_env
+    from mirl_env.errors import ConfigError, MapError, UnknownOptionError
+    from mirl_env.interaction import InteractionRule
+    from mirl_env.maps import GridMap, load_map, office_floor
+    from mirl_env.model import NoiseSampler
+    from mirl_env.world import PatrolWorld, WorldModel, world_model
 
 __version__ = "0.1.0"
+
+#: Where each exported name lives: loaded on first use (PEP 562), so that importing the
+#: package (which registers the ids) or one light module of it (``mirl_env.errors``,
+#: ``mirl_env.files``) does not load the config schema, scipy or the envs.
+_EXPORTS = {
+    "Action": "mirl_env.constants",
+    "BatchPatrol": "mirl_env.batch",
+    "ConfigError": "mirl_env.errors",
+    "EnvConfig": "mirl_env.config",
+    "GridMap": "mirl_env.maps",
+    "Heading": "mirl_env.constants",
+    "InteractionRule": "mirl_env.interaction",
+    "MapError": "mirl_env.errors",
+    "NoiseSampler": "mirl_env.model",
+    "PatrolParallelEnv": "mirl_env.envs",
+    "PatrolWorld": "mirl_env.world",
+    "PenetrateEnv": "mirl_env.envs",
+    "PenetrateVectorEnv": "mirl_env.envs",
+    "ResetNeeded": "mirl_env.envs",
+    "UnknownOptionError": "mirl_env.errors",
+    "WorldModel": "mirl_env.world",
+    "env": "mirl_env.envs",
+    "load_config": "mirl_env.config",
+    "load_map": "mirl_env.maps",
+    "office_floor": "mirl_env.maps",
+    "parallel_env": "mirl_env.envs",
+    "world_model": "mirl_env.world",
+}
 
 __all__ = [
     "Action",
@@ -52,6 +84,22 @@ __all__ = [
     "parallel_env",
     "world_model",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mirl_env' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 MAPS = {"Hallway": "hallway", "Office": "office"}
 #: The config behind each version of the ids: v0 the paper's noise, v1 stalling patrols,

@@ -21,6 +21,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mirl_env.constants import Action
+from mirl_env.errors import ConfigError, UnknownOptionError
 from mirl_env.files import read_yaml_mapping
 from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_equilibrium
 from mirl_env.maps import config_dir, is_shipped_name, map_path
@@ -47,19 +48,6 @@ MAX_CONFIG_BYTES = 1_000_000
 #: The most configs one ``extends`` chain may hold, the config itself included (the shipped
 #: configs need at most three).
 MAX_EXTENDS = 32
-
-
-class ConfigError(ValueError):
-    """An invalid environment config; the message names the file and the field."""
-
-
-class UnknownOptionError(ConfigError, TypeError):
-    """An override (an env's keyword argument) that names no config field.
-
-    Both a :class:`ConfigError`, so the CLI prints it as one line, and a ``TypeError``, what
-    Python raises for an unexpected keyword argument (RL libraries such as TorchRL catch a
-    ``TypeError`` to retry an env's constructor without a keyword it does not take).
-    """
 
 
 #: An integer field: integers only (pydantic's lax mode would take ``true`` as 1 and ``2.0`` as 2).

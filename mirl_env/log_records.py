@@ -8,7 +8,6 @@ import json
 import reprlib
 from collections.abc import Iterable, Mapping
 from datetime import datetime
-from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar, get_args
 
 import numpy as np
@@ -29,6 +28,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from mirl_env.constants import N_ACTIONS, N_HEADINGS
+from mirl_env.errors import LogError
 
 __all__ = [
     "LOG_FORMAT",
@@ -51,15 +51,6 @@ Outcome = Literal["goal", "detected", "timeout", "stopped"]
 OUTCOMES: tuple[str, ...] = get_args(Outcome)
 
 IntArray = npt.NDArray[np.int64]
-
-
-class LogError(ValueError):
-    """An unreadable episode log; the message is ``"<file>, line <n>: <what is wrong>"``, or
-    ``"<file>: <what is wrong>"`` for the file as a whole (``line`` None: not a regular file, too large)."""
-
-    def __init__(self, path: str | Path, line: int | None, problem: str) -> None:
-        self.path, self.line, self.problem = str(path), line, problem
-        super().__init__(f"{path}: {problem}" if line is None else f"{path}, line {line}: {problem}")
 
 
 # --- the records, validated alike by writer (ValueError) and reader (LogError) ---------------------------

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mirl_env.errors import IncompleteLogWarning
 from mirl_env.files import MAX_DEPTH, InputLimitError, json_too_deep, read_regular_file
 from mirl_env.log_records import (
     LOG_FORMAT,
@@ -278,12 +279,6 @@ def _parse_lines(path: Path, allow_truncated: bool) -> list[dict[str, Any]]:
             raise LogError(path, number, "a record must be a JSON object with a string 'type'")
         records.append(record)
     return records
-
-
-class IncompleteLogWarning(UserWarning):
-    """A log read without its end record: the episode was cut short, or is still being recorded.
-    Such a log is valid (its outcome reads as None); a reader that expects it, such as one
-    following a live recording, can ignore this category."""
 
 
 def read_episode_log(

@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirl_env.constants import GOAL, HALLWAY, LEGEND, ROOM, START, SUBJECT_CELLS, WALL
+from mirl_env.errors import MapError
 from mirl_env.files import InputLimitError, read_regular_file
 
 __all__ = [
@@ -56,10 +57,6 @@ __all__ = [
 #: benchmarks and refuses, before any table is built, maps that would not compile in a
 #: workstation's memory.
 MAX_MAP_CELLS = 100_000
-
-
-class MapError(ValueError):
-    """A map file that cannot be used; the message names the file, line and column."""
 
 
 def config_dir() -> Path:

@@ -26,9 +26,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from mirl_env.config import ConfigError
-from mirl_env.logs import IncompleteLogWarning, LogError
-from mirl_env.maps import MapError
+from mirl_env.errors import ConfigError, IncompleteLogWarning, LogError, MapError
 from mirl_learn.errors import MissingDependencyError, SpecError, UsageError
 
 __all__ = ["USER_ERRORS", "USER_WARNINGS", "main"]

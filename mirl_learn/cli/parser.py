@@ -4,20 +4,9 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from typing import Any
 
-from mirl_learn.cli.commands import (
-    cmd_demo,
-    cmd_export_imitation,
-    cmd_export_minari,
-    cmd_fit,
-    cmd_penetrate,
-    cmd_plot,
-    cmd_record,
-    cmd_sweep,
-    cmd_sweep_export,
-    cmd_sweep_import,
-)
 from mirl_learn.cli.grid import add_compare_parser, add_grid_parser
 from mirl_learn.cli.rl_tools import add_rl_parser
 from mirl_learn.cli.types import (
@@ -40,6 +29,19 @@ CONFIG_RULE = (
     "A word without / and without .yaml or .yml is always a shipped config (write ./NAME for a file NAME in "
     "the working directory); anything else is a path. A config's map paths are relative to its own file."
 )
+
+
+def _command(name: str) -> Callable[[argparse.Namespace], int]:
+    """``mirl_learn.cli.commands.<name>``, imported when the command runs: building the parser
+    (``mirl --help``, a usage error) loads none of the worlds, learners or plots."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mirl_learn.cli import commands
+
+        return int(getattr(commands, name)(args))
+
+    run.__name__ = run.__qualname__ = name
+    return run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {SubjectSettings.deadline}; 0: never)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
-    p.set_defaults(func=cmd_penetrate)
+    p.set_defaults(func=_command("cmd_penetrate"))
 
     p = sub.add_parser("fit", help="learn the patrollers' rewards from episode logs")
     p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world")
@@ -113,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="mirl-interaction", choices=["maxent", "mirl", "mirl-interaction", "mirl-em"])
     p.add_argument("--steps", type=nonneg_int, default=None, help="use only the first N >= 1 steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_fit)
+    p.set_defaults(func=_command("cmd_fit"))
 
     p = sub.add_parser(
         "sweep",
@@ -144,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
         "keep its rows as they are and record this sweep's identity",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_sweep)
+    p.set_defaults(func=_command("cmd_sweep"))
 
     # `mirl sweep export ...` and `mirl sweep import ...` (main() routes them here)
     p = sub.add_parser(
@@ -158,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="csv (default: the columns and format of results.csv) or parquet (needs pyarrow)",
     )
     p.add_argument("--out", default=None, help="the file to write (default DIR/results.csv or DIR/results.parquet)")
-    p.set_defaults(func=cmd_sweep_export, command="sweep export")
+    p.set_defaults(func=_command("cmd_sweep_export"), command="sweep export")
     p = sub.add_parser(
         "sweep-import",
         prog="mirl sweep import",
@@ -175,11 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
         "or a quote never closed: a write that was interrupted) and import the rows before it; the line is "
         "named in the summary (default: refuse the table)",
     )
-    p.set_defaults(func=cmd_sweep_import, command="sweep import")
+    p.set_defaults(func=_command("cmd_sweep_import"), command="sweep import")
 
     p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")
     p.add_argument("dir", help="a sweep's results directory (its results.sqlite, or a results.csv); figures go there")
-    p.set_defaults(func=cmd_plot)
+    p.set_defaults(func=_command("cmd_plot"))
 
     from mirl_learn.bridges.rl.artifacts import ALGOS
     from mirl_learn.cli.rl import add_training_options, train_rl_command
@@ -222,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
     p.add_argument("--fps", type=finite_positive, default=4.0, help="animation frames per second (default 4)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
-    p.set_defaults(func=cmd_demo)
+    p.set_defaults(func=_command("cmd_demo"))
 
     p = sub.add_parser("record", help="record observation logs with L waiting at its vantage point")
     world_args(p)
@@ -236,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_record)
+    p.set_defaults(func=_command("cmd_record"))
 
     add_rl_parser(sub)
     add_compare_parser(sub)
@@ -290,7 +292,7 @@ def _export_parsers(sub: Any) -> None:
     )
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--json", action="store_true", help="print the manifest as JSON")
-    p.set_defaults(func=cmd_export_imitation, command="export imitation")
+    p.set_defaults(func=_command("cmd_export_imitation"), command="export imitation")
 
     p = formats.add_parser(
         "minari",
@@ -324,4 +326,4 @@ def _export_parsers(sub: Any) -> None:
     )
     p.add_argument("--force", action="store_true", help="replace a dataset of the same id")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_export_minari, command="export minari")
+    p.set_defaults(func=_command("cmd_export_minari"), command="export minari")
