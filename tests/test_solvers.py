@@ -15,6 +15,7 @@ from scipy.special import logsumexp
 import mirl_env
 from mirl_env.world import resolve_config, world_model
 from mirl_learn import solvers
+from mirl_learn.learners import systems
 from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
 from mirl_learn.learners.solvers import (
     greedy_policy,
@@ -815,7 +816,7 @@ def test_policy_system_is_the_sparse_products_to_the_bit(seed):
         S, A = mdp.n_states, mdp.n_actions
         for _ in range(3):
             pi = rng.dirichlet(np.ones(A), size=S)
-            want = (sp.identity(S, format="csc") - 0.95 * solvers._policy_matrix(mdp, pi)).tocsc()
+            want = (sp.identity(S, format="csc") - 0.95 * systems.policy_matrix(mdp, pi)).tocsc()
             want.sort_indices()
             got = solvers.policy_system(mdp, pi, 0.95)
             assert got.format == "csc"

@@ -11,7 +11,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from mirl_env.world import resolve_config, world_model
-from mirl_learn.learners import search, solvers
+from mirl_learn.learners import search, solvers, systems
 from mirl_learn.learners.mdp import TabularMDP, patroller_mdp
 from mirl_learn.learners.objective import StarObjective
 from mirl_learn.learners.observations import watch_from_start
@@ -54,8 +54,8 @@ def test_deterministic_system_is_the_sparse_expression_to_the_bit(all_mdps):
         for _ in range(10):
             pi = rng.integers(0, A, S)
             one_hot = np.eye(A)[pi]
-            want = (sp.identity(S, format="csc") - g * solvers._policy_matrix(mdp, one_hot)).tocsc()
-            data, indices, indptr = solvers._deterministic_system(mdp, pi, g)
+            want = (sp.identity(S, format="csc") - g * systems.policy_matrix(mdp, one_hot)).tocsc()
+            data, indices, indptr = systems.deterministic_system(mdp, pi, g)
             np.testing.assert_array_equal(indptr, want.indptr)
             np.testing.assert_array_equal(indices, want.indices)
             np.testing.assert_array_equal(data, want.data)
@@ -81,8 +81,8 @@ def test_fallbacks_without_scipys_private_kernels_agree(all_mdps, monkeypatch):
     mdp = all_mdps[2]
     pi = np.random.default_rng(2).integers(0, mdp.n_actions, mdp.n_states)
     fast = solvers.policy_evaluation(mdp, pi)
-    monkeypatch.setattr(solvers, "_ROW_INDEX", None)
-    monkeypatch.setattr(solvers, "_GSSV", None)
+    monkeypatch.setattr(systems, "_ROW_INDEX", None)
+    monkeypatch.setattr(systems, "_GSSV", None)
     slow = solvers.policy_evaluation(mdp, pi)
     np.testing.assert_array_equal(fast[0], slow[0])
     np.testing.assert_array_equal(fast[1], slow[1])
@@ -90,7 +90,7 @@ def test_fallbacks_without_scipys_private_kernels_agree(all_mdps, monkeypatch):
 
 def test_csc_solve_of_a_singular_matrix_is_nan_like_spsolve():
     M = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 1.0]]))
-    x = solvers._csc_solve(M.data, M.indices.astype(np.intc), M.indptr.astype(np.intc), np.ones(2))
+    x = systems.csc_solve(M.data, M.indices.astype(np.intc), M.indptr.astype(np.intc), np.ones(2))
     with pytest.warns(spla.MatrixRankWarning):
         want = spla.spsolve(M, np.ones(2))
     assert np.isnan(x).all()
