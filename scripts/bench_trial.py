@@ -16,6 +16,10 @@ with its ratio per setting. Then each learner's single fit (``learn`` on what L 
 S in the first ``observe_steps`` steps, :func:`watch_from_start`) on the fit seeds:
 median seconds, now and then.
 
+``--startup N`` first times ``mirl --help`` (this checkout and the baseline) beside
+``python -c "import gymnasium"``, N runs each in turn, and prints the medians and the
+ratio (target: ``mirl --help`` at most twice ``import gymnasium``).
+
 Every process runs on one core: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and
 ``MKL_NUM_THREADS`` are 1. ``--baseline none`` times this checkout alone.
 
@@ -121,6 +125,33 @@ def remove_baseline(where: Path) -> None:
     )
 
 
+def startup(base: Path | None, runs: int, say: Any) -> dict[str, float]:
+    """Median wall seconds of ``mirl --help`` (now, and at the baseline) and of ``import
+    gymnasium``, the three run in turn ``runs`` times after one warm-up each."""
+    import time
+
+    commands = {
+        "mirl --help": (ROOT, ["-m", "mirl_learn.cli", "--help"]),
+        "import gymnasium": (ROOT, ["-c", "import gymnasium"]),
+    }
+    if base is not None:
+        commands["mirl --help (baseline)"] = (base, ["-m", "mirl_learn.cli", "--help"])
+    seconds: dict[str, list[float]] = {k: [] for k in commands}
+    for i in range(runs + 1):
+        for name, (checkout, argv) in commands.items():
+            env = os.environ | ONE_CORE | {"PYTHONPATH": str(checkout)}
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, *argv], env=env, cwd=checkout, capture_output=True, check=True)
+            if i:  # the first round warms the file cache
+                seconds[name].append(time.perf_counter() - t0)
+    medians = {k: statistics.median(v) for k, v in seconds.items()}
+    for name, m in medians.items():
+        say(f"{name:24s} {m:6.3f} s median of {runs}")
+    ratio = medians["mirl --help"] / medians["import gymnasium"]
+    say(f"mirl --help / import gymnasium: {ratio:.2f} (target at most 2)\n")
+    return medians | {"ratio": ratio}
+
+
 def _ratio(old: float | None, new: float) -> str:
     return "" if old is None else f"{old / max(new, 1e-9):7.1f}x"
 
@@ -136,6 +167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--learners", nargs="*", default=["mirl", "mirl-interaction", "mirl-em"])
     parser.add_argument("--fit-seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--startup", type=int, default=0, metavar="N", help="time mirl --help first, N runs")
+    parser.add_argument("--no-trials", action="store_true", help="skip the trials and the fits")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -147,11 +180,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     fits: list[dict[str, Any]] = []
     say = (lambda *a, **k: None) if args.json else print
+    starts = None
     try:
-        say(f"trials: seconds now, at {args.baseline}, and then / now (one core; medians where several)")
-        say(
-            f"{'config':11s} {'method':17s} {'setting':>8s} {'seed':>4s} {'now s':>7s} {'learn':>6s} {'plan':>6s} {'then s':>7s} {'ratio':>8s}  outcome"
-        )
+        if args.startup:
+            starts = startup(base, args.startup, say)
+        if args.no_trials:
+            args.settings, args.learners = [], []
+        if args.settings:
+            say(f"trials: seconds now, at {args.baseline}, and then / now (one core; medians where several)")
+            say(
+                f"{'config':11s} {'method':17s} {'setting':>8s} {'seed':>4s} {'now s':>7s} {'learn':>6s} {'plan':>6s}"
+                f" {'then s':>7s} {'ratio':>8s}  outcome"
+            )
         for obs, steps in args.settings:
             for config in args.configs:
                 for method in args.methods:
@@ -224,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         flush=True,
                     )
         slow = [f for f in fits if f["config"].startswith("office") and f["now_s"] > OFFICE_FIT_TARGET]
-        say(
+        (say if fits else (lambda *a, **k: None))(
             f"office fits over {OFFICE_FIT_TARGET} s median: "
             + (
                 ", ".join(f"{f['method']} {f['observability']}:{f['observe_steps']} {f['now_s']:.2f} s" for f in slow)
@@ -239,6 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "trials": rows,
                         "sums": sums,
                         "fits": fits,
+                        "startup": starts,
                     }
                 )
             )

@@ -134,6 +134,63 @@ def test_the_parser_imports_neither_torch_nor_stable_baselines3() -> None:
     assert "mirl rl paired" in done.stdout
 
 
+#: What ``mirl --help`` must not load: the learners, the subject's methods, the worlds'
+#: compiler, the config schema, the plots, the RL and Ray stacks, and scipy (numpy comes
+#: with gymnasium, which registering the ids needs).
+HEAVY_AT_START = (
+    "mirl_learn.learners",
+    "mirl_learn.subject.methods",
+    "mirl_learn.subject.policy",
+    "mirl_learn.experiments.grid.run",
+    "mirl_learn.experiments.sweep",
+    "mirl_learn.bridges.rl.wrappers",
+    "mirl_env.world",
+    "mirl_env.envs",
+    "pydantic",
+    "scipy",
+    "matplotlib",
+    "PIL",
+    "torch",
+    "stable_baselines3",
+    "ray",
+)
+
+
+def test_mirl_help_starts_without_the_worlds_the_learners_or_scipy() -> None:
+    """``mirl --help`` (every command's parser built) imports what registering the ids needs
+    and the option types, nothing of what the commands do: it starts in about the time of
+    ``import gymnasium`` (``scripts/bench_trial.py --startup`` measures both)."""
+    code = (
+        "import sys\n"
+        "from mirl_learn.cli import main\n"
+        "try:\n"
+        "    main(['--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"heavy = sorted(m for m in sys.modules if m.startswith({HEAVY_AT_START!r}))\n"
+        "print(heavy)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert "penetrate" in done.stdout
+
+
+def test_the_lazy_choices_still_check_and_list_the_methods(capsys) -> None:
+    """``--method`` reads the registry only when parsing or showing help: an unknown name is
+    still a usage error naming the known ones, and ``penetrate --help`` still lists them."""
+    from mirl_learn.cli import main
+
+    with pytest.raises(SystemExit) as err:
+        main(["penetrate", "--method", "nope"])
+    assert err.value.code == 2
+    assert "invalid choice: 'nope'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["penetrate", "--help"])
+    out = capsys.readouterr().out
+    assert "mirl-interaction" in out
+    assert "known-policy" in out
+
+
 @pytest.mark.parametrize(
     ("kind", "text", "value"),
     [

@@ -16,7 +16,7 @@ from typing import Any
 
 from mirl_learn.cli.types import nonneg_int, observability, positive_int
 from mirl_learn.errors import UsageError
-from mirl_learn.experiments.grid import (
+from mirl_learn.experiments.grid.defaults import (
     DEFAULT_CONFIG,
     DEFAULT_METHODS,
     DEFAULT_OBSERVABILITY,

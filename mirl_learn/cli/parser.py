@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from mirl_learn.cli.grid import add_compare_parser, add_grid_parser
@@ -20,7 +20,7 @@ from mirl_learn.cli.types import (
     probability,
     workers,
 )
-from mirl_learn.subject.policy import DYNAMICS, PLANNERS, SubjectSettings
+from mirl_learn.subject.settings import DYNAMICS, PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
 
@@ -29,6 +29,27 @@ CONFIG_RULE = (
     "A word without / and without .yaml or .yml is always a shipped config (write ./NAME for a file NAME in "
     "the working directory); anything else is a path. A config's map paths are relative to its own file."
 )
+
+
+class _LazyChoices:
+    """``choices`` for argparse read from ``module.name`` (a sequence, or a function giving
+    one) when argparse first checks or shows them, not when the parser is built; the
+    argument needs a ``metavar`` (argparse would list the choices in the usage line)."""
+
+    def __init__(self, module: str, name: str) -> None:
+        self.module, self.name = module, name
+
+    def _values(self) -> list[str]:
+        import importlib
+
+        value = getattr(importlib.import_module(self.module), self.name)
+        return list(value() if callable(value) else value)
+
+    def __contains__(self, item: object) -> bool:
+        return item in self._values()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values())
 
 
 def _command(name: str) -> Callable[[argparse.Namespace], int]:
@@ -57,11 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (default 0)")
 
-    from mirl_learn.subject.methods import available_methods
-
     p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
     world_args(p)
-    p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
+    p.add_argument(
+        "--method",
+        default="mirl-interaction",
+        choices=_LazyChoices("mirl_learn.subject.methods", "available_methods"),
+        metavar="METHOD",
+        help="how L decides: %(choices)s (default %(default)s)",
+    )
     p.add_argument(
         "--observe-steps", type=nonneg_int, default=200, help="steps L watches before deciding (default 200)"
     )
@@ -183,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="a sweep's results directory (its results.sqlite, or a results.csv); figures go there")
     p.set_defaults(func=_command("cmd_plot"))
 
-    from mirl_learn.bridges.rl.artifacts import ALGOS
+    from mirl_learn.bridges.rl.names import ALGOS
     from mirl_learn.cli.rl import add_training_options, train_rl_command
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
@@ -253,8 +278,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _export_parsers(sub: Any) -> None:
     """``mirl export imitation LOG... --out DIR`` and ``mirl export minari``: bridges to imitation's
     trajectories and Minari's datasets (mirl_learn.bridges.export)."""
-    from mirl_learn.bridges.export import INTERACTIONS, SOURCES, minari_policies
-
     export = sub.add_parser(
         "export",
         help="bridges to other libraries: `mirl export imitation LOG... --out DIR` (imitation's trajectories), "
@@ -275,14 +298,16 @@ def _export_parsers(sub: Any) -> None:
     p.add_argument("--out", required=True, help="a new (or empty) output directory")
     p.add_argument(
         "--source",
-        choices=list(SOURCES),
+        choices=_LazyChoices("mirl_learn.bridges.export", "SOURCES"),
+        metavar="SOURCE",
         default="truth",
         help="truth: the true poses and executed actions (default); seen: L's sightings, each run of "
         "consecutive sightings a trajectory of its own",
     )
     p.add_argument(
         "--interactions",
-        choices=list(INTERACTIONS),
+        choices=_LazyChoices("mirl_learn.bridges.export", "INTERACTIONS"),
+        metavar="WHAT",
         default="drop",
         help="drop: split the trajectories at the steps of interaction macros and leave those out (default); "
         "flag: keep them, infos['interacting'] marking them",
@@ -309,7 +334,8 @@ def _export_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes to collect (default 10)")
     p.add_argument(
         "--policy",
-        choices=minari_policies(),
+        choices=_LazyChoices("mirl_learn.bridges.minari_export", "minari_policies"),
+        metavar="POLICY",
         default="random",
         help="L's policy: random (uniform random actions; default), shortest (the shortest path to a goal after "
         "--observe-steps), random-start (the method random) or one of the subject's methods",

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mirl_learn.bridges.rl.wrappers import CURRICULA, REWARDS
+from mirl_learn.bridges.rl.names import CURRICULA, REWARDS
 from mirl_learn.cli.types import finite_nonneg, nonneg_int, positive_int, unit_interval
 
 __all__ = ["add_training_options", "add_watch_options", "train_rl_command", "watch_options"]

@@ -32,7 +32,7 @@ __all__ = ["add_rl_parser"]
 
 def add_rl_parser(sub: Any) -> None:
     """``mirl rl TOOL ...``."""
-    from mirl_learn.bridges.rl.evaluate import BASELINES  # no torch: the bridge imports it when it trains
+    from mirl_learn.bridges.rl.names import BASELINES
     from mirl_learn.cli.rl import add_watch_options
 
     rl = sub.add_parser(

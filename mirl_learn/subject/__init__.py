@@ -15,15 +15,17 @@ this package was one module.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
+if TYPE_CHECKING:
+    from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
 
 
 def __getattr__(name: str) -> Any:
-    """The other names of :mod:`.policy` (``PLANNERS``, ``DYNAMICS``, ...), as when this was one module."""
+    """The names of :mod:`.policy` (``SubjectView``, ``PLANNERS``, ...), as when this was one
+    module, loaded on first use: importing :mod:`.settings` alone loads no world."""
     from mirl_learn.subject import policy
 
     try:

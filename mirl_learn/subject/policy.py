@@ -38,7 +38,6 @@ A minimal policy of your own (register it with :func:`mirl_learn.subject.methods
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -53,13 +52,9 @@ from mirl_env.world import PatrolWorld, WorldModel
 from mirl_learn.errors import UsageError
 from mirl_learn.learners.learned import Learned
 from mirl_learn.subject.clairvoyant import EpisodeFuture
+from mirl_learn.subject.settings import DYNAMICS, PLANNERS, SubjectSettings
 
-__all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
-
-#: The planners of the planning methods: the reacting subject first (the default).
-PLANNERS = ("react", "routes", "mdp")
-#: How L comes by the patrollers' transition model.
-DYNAMICS = ("given", "estimated")
+__all__ = ["DYNAMICS", "PLANNERS", "Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,73 +83,6 @@ class SubjectView:
     visible: npt.NDArray[np.bool_]
     observation: npt.NDArray[np.float32]
     action_mask: npt.NDArray[np.int8]
-
-
-@dataclass(frozen=True)
-class SubjectSettings:
-    """How the trial asks L to proceed: the same for every method (a method may ignore some).
-
-    Attributes:
-        observe_steps: steps L watches before its first decision (``rl`` decides for itself
-            when to leave S; it was trained to).
-        window: how far ahead of a decision a start time may lie (``random`` leaves within
-            it); for ``react``, the longest wait it scores.
-        plan_horizon: steps a plan allows after its start time (``routes``, ``mdp``).
-        replan_every: steps between two plans while L waits (``routes``, ``mdp``; ``react``
-            re-plans at every step).
-        relearn_every: steps between two fits while L waits at S.
-        n_rollouts: projections per plan (``react``: particles of its filter).
-        planner: ``"react"``, the reacting subject (:mod:`mirl_learn.subject.react`: filter what it
-            sees at every step, re-plan, go on, wait, turn back or stay at S);
-            ``"routes"``, the shortest route to each goal at every start time, scored
-            rollout by rollout, committed to once L goes (:func:`~mirl_learn.subject.planner.plan_routes`);
-            or ``"mdp"``, the paper's time-indexed MDP (:func:`~mirl_learn.subject.planner.plan`).
-        threshold: ``react``'s go rule: leave S when the forecast P(success) of going now
-            is at least this (lowered by the deadline term).
-        deadline: ``react``'s deadline term: in the last ``deadline`` steps in which a route
-            still fits, the threshold falls linearly to 0 (0: no deadline term).
-        dynamics: ``"given"``, L models the patrollers' noise as the config tells it
-            (``patrollers.model``, the world's own by default); ``"estimated"``, it estimates
-            the noise from its sightings at every fit (:func:`mirl_learn.learners.dynamics.estimated_model`)
-            and learns, projects and plans with the estimate.
-    """
-
-    observe_steps: int = 200
-    window: int = 40
-    plan_horizon: int = 60
-    replan_every: int = 5
-    relearn_every: int = 100
-    n_rollouts: int = 400
-    planner: str = "react"
-    threshold: float = 0.8
-    deadline: int = 40
-    dynamics: str = "given"
-
-    def __post_init__(self) -> None:
-        if self.planner not in PLANNERS:
-            raise UsageError(f"planner must be one of {list(PLANNERS)}, got {self.planner!r}")
-        if self.dynamics not in DYNAMICS:
-            raise UsageError(f"dynamics must be one of {list(DYNAMICS)}, got {self.dynamics!r}")
-        th = self.threshold
-        if isinstance(th, bool) or not isinstance(th, int | float) or not 0.0 <= th <= 1.0:
-            raise UsageError(f"threshold must be a probability in [0, 1], got {th!r}")
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("planner", "threshold", "dynamics"):
-                continue
-            low = 1 if f.name == "n_rollouts" else 0
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-                raise UsageError(f"{f.name} must be a whole number >= {low}, got {value!r}")
-
-    @classmethod
-    def from_options(cls, observe_steps: int, options: dict[str, Any] | None = None) -> SubjectSettings:
-        """The settings with ``observe_steps`` and the fields named in ``options``; UsageError
-        naming the allowed fields on any other."""
-        allowed = [f.name for f in dataclasses.fields(cls) if f.name != "observe_steps"]
-        unknown = sorted(set(options or {}) - set(allowed))
-        if unknown:
-            raise UsageError(f"unknown subject settings {unknown}; allowed: {allowed}")
-        return cls(observe_steps=observe_steps, **(options or {}))
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,7 +21,7 @@ compare with simply training an RL agent in the same env on the same partial vie
   :func:`trial_outcomes`, trials of any method through the sweep's one trial runner, for a
   comparison table (:func:`summarise`);
 * :mod:`~mirl_learn.bridges.rl.policy`: :class:`RLPolicy`, the ``rl`` method, a trained agent as L in
-  a trial. Importing this package registers it (and :func:`mirl_learn.subject.methods.get_method`
+  a trial, registered when its module is imported (:func:`mirl_learn.subject.methods.get_method`
   imports it on the first lookup of ``rl``).
 
 stable-baselines3, sb3-contrib, torch and tensorboard are the optional ``rl`` extra
@@ -29,30 +29,37 @@ stable-baselines3, sb3-contrib, torch and tensorboard are the optional ``rl`` ex
 missing one raises :class:`RLDependencyError` saying what to install.
 """
 
-from mirl_learn.bridges.rl.artifacts import ALGOS, ENV_JSON, MODEL_ZIP, read_env_json
-from mirl_learn.bridges.rl.evaluate import (
-    BASELINES,
-    RLEvaluation,
-    evaluate_baseline,
-    evaluate_rl,
-    load_rl,
-    make_eval_env,
-    mcnemar,
-    trial_outcomes,
-)
-from mirl_learn.bridges.rl.policy import RLPolicy
-from mirl_learn.bridges.rl.train import TRAINING_CSV, train_rl
-from mirl_learn.bridges.rl.wrappers import (
-    CURRICULA,
-    REWARDS,
-    BenchmarkReward,
-    GoalShaping,
-    HistoryBuffer,
-    HistoryStack,
-    StartCurriculum,
-)
-from mirl_learn.errors import RLDependencyError
-from mirl_learn.statistics import summarise, wilson
+from typing import Any
+
+#: Where each name lives, loaded on first use (PEP 562): the command line reads the choices
+#: (:mod:`.names`) without loading the env wrappers, the trial runner or torch.
+_EXPORTS = {
+    "ALGOS": "mirl_learn.bridges.rl.names",
+    "BASELINES": "mirl_learn.bridges.rl.names",
+    "BenchmarkReward": "mirl_learn.bridges.rl.wrappers",
+    "CURRICULA": "mirl_learn.bridges.rl.names",
+    "ENV_JSON": "mirl_learn.bridges.rl.artifacts",
+    "GoalShaping": "mirl_learn.bridges.rl.wrappers",
+    "HistoryBuffer": "mirl_learn.bridges.rl.wrappers",
+    "HistoryStack": "mirl_learn.bridges.rl.wrappers",
+    "MODEL_ZIP": "mirl_learn.bridges.rl.artifacts",
+    "REWARDS": "mirl_learn.bridges.rl.names",
+    "RLDependencyError": "mirl_learn.errors",
+    "RLEvaluation": "mirl_learn.bridges.rl.evaluate",
+    "RLPolicy": "mirl_learn.bridges.rl.policy",
+    "StartCurriculum": "mirl_learn.bridges.rl.wrappers",
+    "TRAINING_CSV": "mirl_learn.bridges.rl.train",
+    "evaluate_baseline": "mirl_learn.bridges.rl.evaluate",
+    "evaluate_rl": "mirl_learn.bridges.rl.evaluate",
+    "load_rl": "mirl_learn.bridges.rl.evaluate",
+    "make_eval_env": "mirl_learn.bridges.rl.evaluate",
+    "mcnemar": "mirl_learn.bridges.rl.evaluate",
+    "read_env_json": "mirl_learn.bridges.rl.artifacts",
+    "summarise": "mirl_learn.statistics",
+    "train_rl": "mirl_learn.bridges.rl.train",
+    "trial_outcomes": "mirl_learn.bridges.rl.evaluate",
+    "wilson": "mirl_learn.statistics",
+}
 
 __all__ = [
     "ALGOS",
@@ -81,3 +88,14 @@ __all__ = [
     "trial_outcomes",
     "wilson",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

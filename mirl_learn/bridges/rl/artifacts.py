@@ -42,6 +42,7 @@ from gymnasium import spaces
 from mirl_env.config import EnvConfig
 from mirl_env.maps import GridMap
 from mirl_env.world import WorldModel
+from mirl_learn.bridges.rl.names import ALGOS
 from mirl_learn.errors import RLDependencyError, UsageError
 
 __all__ = [
@@ -62,8 +63,6 @@ __all__ = [
     "world_identity",
 ]
 
-#: The algorithms :func:`~mirl_learn.bridges.rl.train.train_rl` knows, all with an ``MlpPolicy``.
-ALGOS = ("ppo", "dqn", "maskable-ppo")
 MODEL_ZIP = "model.zip"
 ENV_JSON = "env.json"
 TB_DIR = "tb"

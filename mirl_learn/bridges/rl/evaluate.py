@@ -22,6 +22,7 @@ from mirl_learn.bridges.rl.artifacts import (
     load_model,
     read_env_json,
 )
+from mirl_learn.bridges.rl.names import BASELINES
 from mirl_learn.bridges.rl.wrappers import input_size, wrap_env
 from mirl_learn.errors import UsageError
 from mirl_learn.experiments.sweep import run_trials, seeded_trials
@@ -286,12 +287,6 @@ def _evaluation(
         outcomes=tuple(outcomes),
         seeds=None if seeds is None else tuple(int(x) for x in seeds),
     )
-
-
-#: The policies :func:`evaluate_baseline` plays: the shortest path from t = 0, uniformly
-#: random actions, and the benchmark's ``random`` method (wait ``observe_steps``, then leave
-#: at a uniformly random time within the next ``window + 1`` steps along the shortest path).
-BASELINES = ("shortest-path", "random-actions", "random")
 
 
 def evaluate_baseline(

@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from mirl_learn.bridges.rl.names import CURRICULA, REWARDS
 from mirl_learn.bridges.rl.watch import WatchInput, watch_learner, watch_size
 from mirl_learn.errors import UsageError
 from mirl_learn.learners.learned import Learned
@@ -52,10 +53,6 @@ __all__ = [
     "wrapper_record",
 ]
 
-#: ``reward`` of :func:`~mirl_learn.bridges.rl.train.train_rl`: the env's own, or the benchmark's.
-REWARDS = ("benchmark", "env")
-#: ``curriculum`` of :func:`~mirl_learn.bridges.rl.train.train_rl`.
-CURRICULA = ("none", "path")
 #: The curriculum's options and their defaults (:class:`StartCurriculum`).
 CURRICULUM_DEFAULTS: dict[str, Any] = {"from_s": 0.25, "ramp": 0.5, "near": 3, "max_wait": 200}
 

@@ -44,32 +44,39 @@ windows, paired).
 
 from __future__ import annotations
 
-from mirl_learn.experiments.grid.compare import compare_grids
-from mirl_learn.experiments.grid.fits import (
-    DEFAULT_METHODS,
-    DYNAMICS,
-    HORIZONS,
-    START,
-    Settings,
-    Window,
-    columns,
-    true_future,
-    true_model,
-)
-from mirl_learn.experiments.grid.run import (
-    DEFAULT_CONFIG,
-    DEFAULT_OBSERVABILITY,
-    DEFAULT_SEEDS,
-    DEFAULT_STEPS,
-    FIRST_SEED,
-    GridRequest,
-    choose_methods,
-    method_options,
-    parse_options,
-    run_grid,
-)
-from mirl_learn.experiments.grid.summary import metric, pred_mean, summarise_grid
-from mirl_learn.experiments.grid.table import CSV_NAME, SIDECAR_NAME, grid_rows, read_table
+from typing import Any
+
+#: Where each name lives, loaded on first use (PEP 562): the command line reads the
+#: defaults (:mod:`.defaults`) without loading the learners the grid fits.
+_EXPORTS = {
+    "CSV_NAME": "mirl_learn.experiments.grid.table",
+    "DEFAULT_CONFIG": "mirl_learn.experiments.grid.defaults",
+    "DEFAULT_METHODS": "mirl_learn.experiments.grid.defaults",
+    "DEFAULT_OBSERVABILITY": "mirl_learn.experiments.grid.defaults",
+    "DEFAULT_SEEDS": "mirl_learn.experiments.grid.defaults",
+    "DEFAULT_STEPS": "mirl_learn.experiments.grid.defaults",
+    "DYNAMICS": "mirl_learn.experiments.grid.defaults",
+    "FIRST_SEED": "mirl_learn.experiments.grid.defaults",
+    "GridRequest": "mirl_learn.experiments.grid.run",
+    "HORIZONS": "mirl_learn.experiments.grid.fits",
+    "SIDECAR_NAME": "mirl_learn.experiments.grid.table",
+    "START": "mirl_learn.experiments.grid.fits",
+    "Settings": "mirl_learn.experiments.grid.fits",
+    "Window": "mirl_learn.experiments.grid.fits",
+    "choose_methods": "mirl_learn.experiments.grid.run",
+    "columns": "mirl_learn.experiments.grid.fits",
+    "compare_grids": "mirl_learn.experiments.grid.compare",
+    "grid_rows": "mirl_learn.experiments.grid.table",
+    "method_options": "mirl_learn.experiments.grid.run",
+    "metric": "mirl_learn.experiments.grid.summary",
+    "parse_options": "mirl_learn.experiments.grid.run",
+    "pred_mean": "mirl_learn.experiments.grid.summary",
+    "read_table": "mirl_learn.experiments.grid.table",
+    "run_grid": "mirl_learn.experiments.grid.run",
+    "summarise_grid": "mirl_learn.experiments.grid.summary",
+    "true_future": "mirl_learn.experiments.grid.fits",
+    "true_model": "mirl_learn.experiments.grid.fits",
+}
 
 __all__ = [
     "CSV_NAME",
@@ -100,3 +107,14 @@ __all__ = [
     "true_future",
     "true_model",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
+from mirl_learn.experiments.grid.defaults import DEFAULT_METHODS, DYNAMICS
 from mirl_learn.learners.dynamics import estimated_model, with_noise
 from mirl_learn.learners.learned import Learned
 from mirl_learn.learners.metrics import behaviour_accuracy, equilibrium_identification, policy_agreement
@@ -40,10 +41,6 @@ __all__ = [
     "true_model",
 ]
 
-#: The methods the grid fits by default (those registered).
-DEFAULT_METHODS = ("maxent", "mirl", "mirl-interaction", "mirl-em")
-#: The transition models L fits with: the config's, and its estimate from the sightings.
-DYNAMICS = ("given", "estimated")
 #: Prediction horizons (steps after the end of the observation window).
 HORIZONS = (1, 5, 10, 20)
 #: The method every fitted method starts its search from (``maxent_fit``).

@@ -34,6 +34,13 @@ from typing import Any
 
 from mirl_env.world import resolve_config
 from mirl_learn.errors import UsageError
+from mirl_learn.experiments.grid.defaults import (
+    DEFAULT_CONFIG,
+    DEFAULT_OBSERVABILITY,
+    DEFAULT_SEEDS,
+    DEFAULT_STEPS,
+    FIRST_SEED,
+)
 from mirl_learn.experiments.grid.fits import (
     DEFAULT_METHODS,
     DYNAMICS,
@@ -69,13 +76,6 @@ __all__ = [
     "parse_options",
     "run_grid",
 ]
-
-#: The grid's defaults (the grid its aims are judged on).
-DEFAULT_CONFIG = "hallway-v1"
-DEFAULT_OBSERVABILITY = (0.14, 0.29, 0.43, 1.0)
-DEFAULT_STEPS = (50, 200)
-DEFAULT_SEEDS = 100
-FIRST_SEED = 2_000_000
 
 
 @dataclass(frozen=True)
