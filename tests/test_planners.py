@@ -11,7 +11,7 @@ import pytest
 from mirl_env.constants import Action
 from mirl_env.world import PatrolWorld, WorldModel, resolve_config, world_model
 from mirl_learn.errors import UsageError
-from mirl_learn.subject import policy as policy_module
+from mirl_learn.subject import settings as settings_module
 from mirl_learn.subject.methods import get_method
 from mirl_learn.subject.planners import (
     PLANNER_FACTORIES,
@@ -75,7 +75,7 @@ def test_the_planning_policy_hands_every_step_to_its_planner(
     model: WorldModel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setitem(PLANNER_FACTORIES, "still", _Still)
-    monkeypatch.setattr(policy_module, "PLANNERS", (*PLANNERS, "still"))
+    monkeypatch.setattr(settings_module, "PLANNERS", (*PLANNERS, "still"))  # what SubjectSettings checks
     policy = get_method("known-policy")
     assert isinstance(policy, PlanningPolicy)
     settings = SubjectSettings(observe_steps=3, planner="still")

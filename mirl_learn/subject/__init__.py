@@ -26,8 +26,9 @@ __all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "Subje
 def __getattr__(name: str) -> Any:
     """The names of :mod:`.policy` (``SubjectView``, ``PLANNERS``, ...), as when this was one
     module, loaded on first use: importing :mod:`.settings` alone loads no world."""
-    from mirl_learn.subject import policy
+    import importlib
 
+    policy = importlib.import_module("mirl_learn.subject.policy")  # not `from . import`: that calls this again
     try:
         return getattr(policy, name)
     except AttributeError:
