@@ -19,15 +19,16 @@ import scipy.sparse.linalg as spla
 
 from mirl_env.mdp import value_iteration as _sparse_value_iteration
 from mirl_learn.learners.mdp import TabularMDP
+from mirl_learn.learners.systems import csc_solve, deterministic_system, policy_matrix, policy_system
 
 try:  # scipy's own CSR kernel, the one ``csr_matrix @ vector`` calls (private: see csr_matvec)
     from scipy.sparse._sparsetools import csr_matvec as _SCIPY_CSR_MATVEC
 except ImportError:  # pragma: no cover - a scipy without it: the public operator
     _SCIPY_CSR_MATVEC = None
-
 __all__ = [
     "NEWTON_MAX_STATES",
     "SoftVI",
+    "deterministic_visitation",
     "greedy_policy",
     "policy_evaluation",
     "policy_iteration",
@@ -118,65 +119,25 @@ def _as_stochastic(pi: npt.ArrayLike, S: int, A: int) -> FloatArray:
     return arr
 
 
-def policy_system(mdp: TabularMDP, pi_sa: FloatArray, gamma: float) -> sp.csc_matrix:
-    """``I - gamma P_pi``, CSC (S, S), with ``P[s, s'] = sum_a pi[s, a] T[s*A + a, s']``:
-    the matrix of every exact policy evaluation (values, visitation, MaxEnt gradients).
-
-    The same entries, to the bit, as ``(sp.identity(S) - gamma * _policy_matrix(mdp, pi)).tocsc()``
-    (each ``P`` entry summed over actions in the same order), without the sparse products
-    and conversions: the pattern (the union over actions of T's, plus the diagonal) and
-    where each entry of T lands in it are computed once per dynamics and cached with T's
-    layouts, and each call fills the values with one weighted ``bincount``. An entry of P
-    that is exactly 0 (a policy that gives an action no probability) stays in the pattern
-    as an explicit zero, where the sparse product would drop it.
-    """
-    S, A = mdp.n_states, mdp.n_actions
-    cache = mdp._layouts
-    if "policy_system" not in cache:
-        T = mdp.T.tocoo()
-        src = T.row // A  # the state of T's row s*A + a
-        # the pattern of I - gamma P in CSC: (row s, column s') pairs, sorted by column then row
-        keys = np.concatenate([T.col.astype(np.int64) * S + src, np.arange(S, dtype=np.int64) * (S + 1)])
-        pattern, where = np.unique(keys, return_inverse=True)
-        rows, cols = pattern % S, pattern // S
-        indptr = np.searchsorted(cols, np.arange(S + 1)).astype(np.int32)
-        cache["policy_system"] = (
-            T.row.astype(np.int64),  # each T entry's (s*A + a)
-            T.data.copy(),
-            where[: T.nnz],  # where each T entry adds
-            where[T.nnz :],  # where the diagonal is
-            rows.astype(np.int32),
-            indptr,
-        )
-    t_row, t_data, dest, diag, indices, indptr = cache["policy_system"]
-    P = np.bincount(dest, weights=pi_sa.ravel()[t_row] * t_data, minlength=len(indices))
-    data = -(gamma * P)
-    data[diag] = 1.0 - gamma * P[diag]
-    M = sp.csc_matrix((S, S))
-    M.data, M.indices, M.indptr = data, indices, indptr  # canonical by construction: no checks, no copies
-    return M
-
-
-def _policy_matrix(mdp: TabularMDP, pi_sa: FloatArray) -> sp.csr_matrix:
-    """``P[s, s'] = sum_a pi[s, a] T[s*A + a, s']``, CSR (S, S)."""
-    S, A = mdp.n_states, mdp.n_actions
-    Pi = sp.csr_matrix((pi_sa.ravel(), np.arange(S * A), np.arange(0, S * A + 1, A)), shape=(S, S * A))
-    return (Pi @ mdp.T).tocsr()
-
-
 def policy_evaluation(mdp: TabularMDP, pi: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Exact discounted values of a stationary policy: ``V[s]`` (S,) and ``Q[s, a]`` (S, A).
 
-    Solves ``(I - gamma P_pi) V = r_pi`` with a sparse direct solver.
+    Solves ``(I - gamma P_pi) V = r_pi`` with a sparse direct solver. A deterministic
+    policy's matrix is gathered from T's rows (:func:`~mirl_learn.learners.systems.deterministic_system`, the same bits
+    as the sparse expression a stochastic policy's goes through).
     """
     gamma = _discount(mdp)
     S, A = mdp.n_states, mdp.n_actions
-    pi_sa = _as_stochastic(pi, S, A)
+    arr = np.asarray(pi)
+    pi_sa = _as_stochastic(arr, S, A)
     if pi_sa.ndim != 2:
         raise ValueError("policy_evaluation needs a stationary policy of shape (S,) or (S, A)")
     R = mdp.reward_sa
-    P = _policy_matrix(mdp, pi_sa)
-    V = spla.spsolve((sp.identity(S, format="csc") - gamma * P).tocsc(), (pi_sa * R).sum(axis=1))
+    r_pi = (pi_sa * R).sum(axis=1)
+    if arr.shape == (S,):
+        V = csc_solve(*deterministic_system(mdp, arr.astype(np.int64, copy=False), gamma), r_pi)
+    else:
+        V = spla.spsolve((sp.identity(S, format="csc") - gamma * policy_matrix(mdp, pi_sa)).tocsc(), r_pi)
     Q = R + gamma * (mdp.T @ V).reshape(S, A)
     return np.asarray(V), Q
 
@@ -381,7 +342,7 @@ def state_visitation(
         if pi_sa.ndim != 2:
             raise ValueError("discounted visitation needs a stationary policy")
         gamma = _discount(mdp)
-        P = _policy_matrix(mdp, pi_sa)
+        P = policy_matrix(mdp, pi_sa)
         D = spla.spsolve((sp.identity(S, format="csc") - gamma * P.T).tocsc(), start)
         return np.asarray(D)
     H = int(H)
@@ -419,6 +380,57 @@ def _forward(matvec: Callable[[FloatArray, FloatArray], None], pi_as: npt.NDArra
     for t in range(H - 1):
         multiply(pi_as if stationary else pi_as[t], D[t], out=x)
         matvec(flat, D[t + 1])
+
+
+def deterministic_visitation(
+    mdp: TabularMDP, pis: npt.ArrayLike, *, horizon: int, p0: npt.ArrayLike, total: bool = False
+) -> FloatArray:
+    """State visitation of ``B`` deterministic stationary policies at once: ``D[t, b, s]``
+    (H, B, S) for ``pis[b, s]`` (B, S) action indices, each from ``p0`` (S,); with
+    ``total``, only its sum over time, ``mu[b, s]`` (B, S), in memory for two steps.
+
+    ``D[:, b]`` is, to the bit, ``state_visitation(mdp, pis[b], horizon=H, p0=p0)`` (and
+    ``mu[b]`` its ``.sum(axis=0)``, which adds the steps in order): the
+    one-hot policy's forward pass adds ``t * (1.0 * D[s])`` for the chosen action and
+    ``t * 0.0 = 0.0`` for the others, in the order of ``T_action_major.T``'s rows. Here the
+    zero terms are left out and the others kept in that order, in one block-diagonal CSR
+    matrix of the ``B`` policies' transposed transitions, so one sparse product a step
+    serves every policy, over a fifth of the entries (at five actions).
+    """
+    S, A = mdp.n_states, mdp.n_actions
+    P = np.asarray(pis, dtype=np.int64)
+    if P.ndim != 2 or P.shape[1] != S or (P.size and (P.min() < 0 or P.max() >= A)):
+        raise ValueError(f"pis must be (B, {S}) action indices in 0..{A - 1}, got shape {P.shape}")
+    start = np.asarray(p0, dtype=np.float64)
+    if start.shape != (S,):
+        raise ValueError(f"p0 has shape {start.shape}; expected ({S},)")
+    H, B = int(horizon), P.shape[0]
+    if H < 1:
+        raise ValueError(f"horizon must be a positive integer, got {horizon}")
+    TT = mdp.T_action_major_transpose  # (S, A*S): column a*S + s
+    row = np.repeat(np.arange(S, dtype=np.int64), np.diff(TT.indptr))
+    state, action = TT.indices % S, TT.indices // S
+    keep = P[:, state] == action  # (B, nnz): the chosen action's entries, in TT's order
+    b, j = np.nonzero(keep)  # sorted by block, then by TT's entry: CSR order of row b*S + row
+    counts = np.bincount(b * S + row[j], minlength=B * S)
+    indptr = np.zeros(B * S + 1, dtype=TT.indptr.dtype)
+    np.cumsum(counts, out=indptr[1:])
+    M = sp.csr_matrix((B * S, B * S))
+    M.data, M.indices, M.indptr = TT.data[j], (b * S + state[j]).astype(TT.indices.dtype), indptr
+    matvec = csr_matvec(M)
+    if total:
+        cur, nxt = np.tile(start, B), np.empty(B * S)
+        mu = cur.copy()
+        for _ in range(H - 1):
+            matvec(cur, nxt)
+            mu += nxt
+            cur, nxt = nxt, cur
+        return mu.reshape(B, S)
+    D = np.empty((H, B * S))
+    D[0] = np.tile(start, B)
+    for t in range(H - 1):
+        matvec(D[t], D[t + 1])
+    return D.reshape(H, B, S)
 
 
 def state_action_visitation(
