@@ -157,7 +157,11 @@ def _ratio(old: float | None, new: float) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from mirl_learn.cli.types import observation_setting  # here: a worker may run an older checkout
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--worker"]:  # a case, run under the checkout on PYTHONPATH (perhaps an older one)
+        print(json.dumps(worker(json.loads(argv[1]))))
+        return 0
+    from mirl_learn.cli.types import observation_setting
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--baseline", default="47ebb48", help="commit to time beside this checkout, or 'none'")
@@ -170,11 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--startup", type=int, default=0, metavar="N", help="time mirl --help first, N runs")
     parser.add_argument("--no-trials", action="store_true", help="skip the trials and the fits")
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.worker is not None:
-        print(json.dumps(worker(json.loads(args.worker))))
-        return 0
     tmp = Path(tempfile.mkdtemp(prefix="mirl-bench-"))
     base = None if args.baseline == "none" else checkout_baseline(args.baseline, tmp)
     rows: list[dict[str, Any]] = []
@@ -275,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(
                 json.dumps(
                     {
-                        "args": {k: v for k, v in vars(args).items() if k != "worker"},
+                        "args": vars(args),
                         "trials": rows,
                         "sums": sums,
                         "fits": fits,
