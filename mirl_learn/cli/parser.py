@@ -4,20 +4,9 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterator
 from typing import Any
 
-from mirl_learn.cli.commands import (
-    cmd_demo,
-    cmd_export_imitation,
-    cmd_export_minari,
-    cmd_fit,
-    cmd_penetrate,
-    cmd_plot,
-    cmd_record,
-    cmd_sweep,
-    cmd_sweep_export,
-    cmd_sweep_import,
-)
 from mirl_learn.cli.grid import add_compare_parser, add_grid_parser
 from mirl_learn.cli.rl_tools import add_rl_parser
 from mirl_learn.cli.types import (
@@ -31,7 +20,7 @@ from mirl_learn.cli.types import (
     probability,
     workers,
 )
-from mirl_learn.subject.policy import DYNAMICS, PLANNERS, SubjectSettings
+from mirl_learn.subject.settings import DYNAMICS, PLANNERS, SubjectSettings
 
 __all__ = ["CONFIG_RULE", "build_parser"]
 
@@ -40,6 +29,40 @@ CONFIG_RULE = (
     "A word without / and without .yaml or .yml is always a shipped config (write ./NAME for a file NAME in "
     "the working directory); anything else is a path. A config's map paths are relative to its own file."
 )
+
+
+class _LazyChoices:
+    """``choices`` for argparse read from ``module.name`` (a sequence, or a function giving
+    one) when argparse first checks or shows them, not when the parser is built; the
+    argument needs a ``metavar`` (argparse would list the choices in the usage line)."""
+
+    def __init__(self, module: str, name: str) -> None:
+        self.module, self.name = module, name
+
+    def _values(self) -> list[str]:
+        import importlib
+
+        value = getattr(importlib.import_module(self.module), self.name)
+        return list(value() if callable(value) else value)
+
+    def __contains__(self, item: object) -> bool:
+        return item in self._values()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values())
+
+
+def _command(name: str) -> Callable[[argparse.Namespace], int]:
+    """``mirl_learn.cli.commands.<name>``, imported when the command runs: building the parser
+    (``mirl --help``, a usage error) loads none of the worlds, learners or plots."""
+
+    def run(args: argparse.Namespace) -> int:
+        from mirl_learn.cli import commands
+
+        return int(getattr(commands, name)(args))
+
+    run.__name__ = run.__qualname__ = name
+    return run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,11 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=nonneg_int, default=0, help="root seed (default 0)")
 
-    from mirl_learn.subject.methods import available_methods
-
     p = sub.add_parser("penetrate", help="one trial: L observes, learns, plans and goes; writes a log and a GIF")
     world_args(p)
-    p.add_argument("--method", default="mirl-interaction", choices=available_methods(), help="default mirl-interaction")
+    p.add_argument(
+        "--method",
+        default="mirl-interaction",
+        choices=_LazyChoices("mirl_learn.subject.methods", "available_methods"),
+        metavar="METHOD",
+        help="how L decides: %(choices)s (default %(default)s)",
+    )
     p.add_argument(
         "--observe-steps", type=nonneg_int, default=200, help="steps L watches before deciding (default 200)"
     )
@@ -101,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {SubjectSettings.deadline}; 0: never)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
-    p.set_defaults(func=cmd_penetrate)
+    p.set_defaults(func=_command("cmd_penetrate"))
 
     p = sub.add_parser("fit", help="learn the patrollers' rewards from episode logs")
     p.add_argument("logs", nargs="+", help="episode logs (.jsonl) of one world")
@@ -113,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="mirl-interaction", choices=["maxent", "mirl", "mirl-interaction", "mirl-em"])
     p.add_argument("--steps", type=nonneg_int, default=None, help="use only the first N >= 1 steps of each log")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_fit)
+    p.set_defaults(func=_command("cmd_fit"))
 
     p = sub.add_parser(
         "sweep",
@@ -144,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
         "keep its rows as they are and record this sweep's identity",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_sweep)
+    p.set_defaults(func=_command("cmd_sweep"))
 
     # `mirl sweep export ...` and `mirl sweep import ...` (main() routes them here)
     p = sub.add_parser(
@@ -158,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="csv (default: the columns and format of results.csv) or parquet (needs pyarrow)",
     )
     p.add_argument("--out", default=None, help="the file to write (default DIR/results.csv or DIR/results.parquet)")
-    p.set_defaults(func=cmd_sweep_export, command="sweep export")
+    p.set_defaults(func=_command("cmd_sweep_export"), command="sweep export")
     p = sub.add_parser(
         "sweep-import",
         prog="mirl sweep import",
@@ -175,13 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
         "or a quote never closed: a write that was interrupted) and import the rows before it; the line is "
         "named in the summary (default: refuse the table)",
     )
-    p.set_defaults(func=cmd_sweep_import, command="sweep import")
+    p.set_defaults(func=_command("cmd_sweep_import"), command="sweep import")
 
     p = sub.add_parser("plot", help="the paper's figures and a summary table from a sweep's results")
     p.add_argument("dir", help="a sweep's results directory (its results.sqlite, or a results.csv); figures go there")
-    p.set_defaults(func=cmd_plot)
+    p.set_defaults(func=_command("cmd_plot"))
 
-    from mirl_learn.bridges.rl.artifacts import ALGOS
+    from mirl_learn.bridges.rl.names import ALGOS
     from mirl_learn.cli.rl import add_training_options, train_rl_command
 
     p = sub.add_parser("train-rl", help="train a stable-baselines3 agent on L's gym env (needs mirl[rl])")
@@ -222,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-gif", action="store_true", help="do not write the animation")
     p.add_argument("--fps", type=finite_positive, default=4.0, help="animation frames per second (default 4)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
-    p.set_defaults(func=cmd_demo)
+    p.set_defaults(func=_command("cmd_demo"))
 
     p = sub.add_parser("record", help="record observation logs with L waiting at its vantage point")
     world_args(p)
@@ -236,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_record)
+    p.set_defaults(func=_command("cmd_record"))
 
     add_rl_parser(sub)
     add_compare_parser(sub)
@@ -251,8 +278,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _export_parsers(sub: Any) -> None:
     """``mirl export imitation LOG... --out DIR`` and ``mirl export minari``: bridges to imitation's
     trajectories and Minari's datasets (mirl_learn.bridges.export)."""
-    from mirl_learn.bridges.export import INTERACTIONS, SOURCES, minari_policies
-
     export = sub.add_parser(
         "export",
         help="bridges to other libraries: `mirl export imitation LOG... --out DIR` (imitation's trajectories), "
@@ -273,14 +298,16 @@ def _export_parsers(sub: Any) -> None:
     p.add_argument("--out", required=True, help="a new (or empty) output directory")
     p.add_argument(
         "--source",
-        choices=list(SOURCES),
+        choices=_LazyChoices("mirl_learn.bridges.export", "SOURCES"),
+        metavar="SOURCE",
         default="truth",
         help="truth: the true poses and executed actions (default); seen: L's sightings, each run of "
         "consecutive sightings a trajectory of its own",
     )
     p.add_argument(
         "--interactions",
-        choices=list(INTERACTIONS),
+        choices=_LazyChoices("mirl_learn.bridges.export", "INTERACTIONS"),
+        metavar="WHAT",
         default="drop",
         help="drop: split the trajectories at the steps of interaction macros and leave those out (default); "
         "flag: keep them, infos['interacting'] marking them",
@@ -290,7 +317,7 @@ def _export_parsers(sub: Any) -> None:
     )
     p.add_argument("--force", action="store_true", help="write into a non-empty --out")
     p.add_argument("--json", action="store_true", help="print the manifest as JSON")
-    p.set_defaults(func=cmd_export_imitation, command="export imitation")
+    p.set_defaults(func=_command("cmd_export_imitation"), command="export imitation")
 
     p = formats.add_parser(
         "minari",
@@ -307,7 +334,8 @@ def _export_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes to collect (default 10)")
     p.add_argument(
         "--policy",
-        choices=minari_policies(),
+        choices=_LazyChoices("mirl_learn.bridges.minari_export", "minari_policies"),
+        metavar="POLICY",
         default="random",
         help="L's policy: random (uniform random actions; default), shortest (the shortest path to a goal after "
         "--observe-steps), random-start (the method random) or one of the subject's methods",
@@ -324,4 +352,4 @@ def _export_parsers(sub: Any) -> None:
     )
     p.add_argument("--force", action="store_true", help="replace a dataset of the same id")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_export_minari, command="export minari")
+    p.set_defaults(func=_command("cmd_export_minari"), command="export minari")

@@ -4,9 +4,9 @@
   :class:`SubjectView` it is handed, its :class:`SubjectSettings` and :class:`Report`);
 * :mod:`.methods`: the methods by name (and :func:`~.methods.register_method` for new ones);
 * :mod:`.planning`: the planning methods' shared policy (observe, learn, project, plan, go),
-  with its planners: :mod:`.react` (re-plan every step, the default), :mod:`.routes` (a
-  shortest route and its best start time, over :mod:`.paths`) and :mod:`.planner` (the
-  paper's time-indexed MDP);
+  with its planners behind one protocol, chosen by name (:mod:`.planners`): :mod:`.react`
+  (re-plan every step, the default), :mod:`.routes` (a shortest route and its best start
+  time, over :mod:`.paths`) and :mod:`.planner` (the paper's time-indexed MDP);
 * :mod:`.clairvoyant`: the bound on any subject; :mod:`.trial`: one penetration trial, judged.
 
 ``from mirl_learn.subject import SubjectView`` (the protocol's names) works as it did when
@@ -15,17 +15,20 @@ this package was one module.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
+if TYPE_CHECKING:
+    from mirl_learn.subject.policy import Report, SubjectDriver, SubjectPolicy, SubjectSettings, SubjectView
 
 __all__ = ["Report", "SubjectDriver", "SubjectPolicy", "SubjectSettings", "SubjectView"]
 
 
 def __getattr__(name: str) -> Any:
-    """The other names of :mod:`.policy` (``PLANNERS``, ``DYNAMICS``, ...), as when this was one module."""
-    from mirl_learn.subject import policy
+    """The names of :mod:`.policy` (``SubjectView``, ``PLANNERS``, ...), as when this was one
+    module, loaded on first use: importing :mod:`.settings` alone loads no world."""
+    import importlib
 
+    policy = importlib.import_module("mirl_learn.subject.policy")  # not `from . import`: that calls this again
     try:
         return getattr(policy, name)
     except AttributeError:
