@@ -59,7 +59,7 @@ EXTRA_ARGS: dict[str, str] = {
     "./scripts/test.sh": "tests/test_layout.py -q -p no:cacheprovider",
     ".venv/bin/python scripts/bench_env.py": "--steps 200 --repeats 1 --vector-envs 8 --vector-steps 20",
     ".venv/bin/python scripts/bench_learn.py": "--repeats 1 --max-states 2000 --irl-max-states 2000 --no-imitation",
-    ".venv/bin/python scripts/bench_trial.py": "--repeats 1 --configs hallway-v2 --settings 1.0:20 --learners maxent",
+    ".venv/bin/python scripts/bench_trial.py": "--baseline none --configs hallway-v2 --methods known-policy --settings 1.0:20 --seeds 0 --learners maxent --fit-seeds 0",
     ".venv/bin/python scripts/bench_sweep.py": "--trials 2",
 }
 #: A page's examples must finish within this many seconds in all.
