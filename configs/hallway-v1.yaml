@@ -1,6 +1,6 @@
 # The v1 hallway (mirl/Penetrate-Hallway-v1, mirl/Patrol-Hallway-v1): the paper's small
 # environment (Fig. 5) on the authors' boyd2 geometry, with patrollers that drive like the
-# paper's robots. Differences from v0 (hallway.yaml, the paper's uniform 33% noise):
+# paper's robots. Differences from v0 (hallway-v0.yaml, the paper's uniform 33% noise):
 #   * execution noise: an action fails with probability 0.1 and a failed action *stalls*
 #     (executes STOP): patrols stay cyclic and are only delayed;
 #   * L's model of that noise is the world's own (patrollers.model is null);

@@ -1,6 +1,6 @@
 # The v1 office (mirl/Penetrate-Office-v1, mirl/Patrol-Office-v1): the paper's larger
 # environment (Fig. 3), with patrollers that drive like the paper's robots. Differences from
-# v0 (office.yaml, the paper's uniform 33% noise):
+# v0 (office-v0.yaml, the paper's uniform 33% noise):
 #   * execution noise: an action fails with probability 0.1 and a failed action stalls
 #     (STOP); L's model of that noise is the world's own (patrollers.model is null);
 #   * the authors' boydright reward features and weights: moved 1, not in the hallway

@@ -4,12 +4,11 @@ Importing the package registers the Gymnasium ids ``mirl/Penetrate-Hallway-v2`` 
 ``mirl/Penetrate-Office-v2`` (with a native vector env,
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``) and the
 PettingZoo ids ``mirl/Patrol-Hallway-v2`` and ``mirl/Patrol-Office-v2`` (parallel and AEC),
-each on its shipped config (``configs/hallway-v2.yaml``, ``office-v2.yaml``: the v1 world
-in which L's view moves with it once it leaves S, line of sight from its own cell). The
-``-v1`` ids stay registered on ``hallway-v1.yaml`` and ``office-v1.yaml`` (patrols that
-stall, the authors' rewards, L's view always the one from S) and the ``-v0`` ids on
-``hallway.yaml`` and ``office.yaml`` (the paper's uniform noise), each with its behaviour
-unchanged (Gymnasium notes that an older version is out of date when it is made).
+each on its shipped config (``configs/hallway-v2.yaml``, ``office-v2.yaml``). v2 is the
+current world: the bare config names ``hallway`` and ``office``, :func:`env`,
+:func:`parallel_env` and every default give it. The older ids stay registered, each on its
+explicit config (``-v1`` on ``hallway-v1``, ``-v0`` on ``hallway-v0``) with its behaviour
+unchanged; the versions and what changed between them are in docs/environments.md.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ from mirl_env.envs import PatrolParallelEnv, PenetrateEnv, PenetrateVectorEnv, R
 from mirl_env.interaction import InteractionRule
 from mirl_env.maps import GridMap, MapError, load_map, office_floor
 from mirl_env.model import NoiseSampler
+from mirl_env.names import NameNotice
 from mirl_env.world import PatrolWorld, WorldModel, world_model
 
 __version__ = "0.1.0"
@@ -37,6 +37,7 @@ __all__ = [
     "Heading",
     "InteractionRule",
     "MapError",
+    "NameNotice",
     "NoiseSampler",
     "PatrolParallelEnv",
     "PatrolWorld",
@@ -54,15 +55,14 @@ __all__ = [
 ]
 
 MAPS = {"Hallway": "hallway", "Office": "office"}
-#: The config behind each version of the ids: v0 the paper's noise, v1 stalling patrols,
-#: v2 the v1 world with L's view moving with it.
-VERSIONS = {"v0": "{}", "v1": "{}-v1", "v2": "{}-v2"}
+#: The versions of the ids, each registered on the config ``MAP-VERSION`` (docs/environments.md).
+VERSIONS = ("v0", "v1", "v2")
 
 
 def _register() -> None:
     for title, name in MAPS.items():
-        for version, config in VERSIONS.items():
-            kwargs = {"map": config.format(name)}
+        for version in VERSIONS:
+            kwargs = {"map": f"{name}-{version}"}
             gym_id = f"mirl/Penetrate-{title}-{version}"
             if gym_id not in gymnasium.registry:
                 gymnasium.register(

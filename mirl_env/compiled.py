@@ -25,6 +25,7 @@ from mirl_env.interaction import InteractionRule, compile_interaction
 from mirl_env.maps import GridMap, MapError, load_map
 from mirl_env.mdp import value_iteration
 from mirl_env.model import Motion, NoiseSampler, action_noise, compile_motion
+from mirl_env.names import DEFAULT_CONFIG
 from mirl_env.sensing import detection_table, sight_table, visible_cells
 
 __all__ = ["WorldModel", "resolve_config", "world_model"]
@@ -34,9 +35,10 @@ _HEADING_NAMES = "NESW"
 
 def resolve_config(map: str | None = None, config: str | Path | EnvConfig | None = None, **overrides) -> EnvConfig:
     """The config an env is built from: ``config`` (a name, path or object), else the shipped
-    config named ``map``; then ``overrides`` (see :meth:`EnvConfig.with_overrides`)."""
+    config named ``map``, else :data:`~mirl_env.names.DEFAULT_CONFIG` (``hallway-v2``); then
+    ``overrides`` (see :meth:`EnvConfig.with_overrides`)."""
     if config is None:
-        cfg = load_config(map or "hallway")
+        cfg = load_config(map or DEFAULT_CONFIG)
     elif isinstance(config, EnvConfig):
         cfg = config
     else:

@@ -3,7 +3,7 @@
 A config names the map and holds every number of the world (see DESIGN.md, "Domain
 rules"): the patrollers' noise, discount, reward features, zones and true weights; the
 interaction trigger and the world's true equilibrium; sensing; the subject's noise and
-rewards. ``configs/hallway.yaml`` is the documented example. Errors name the file and
+rewards. ``configs/hallway-v0.yaml`` is the commented example. Errors name the file and
 the field (``configs/x.yaml: patrollers.agents.patroller_0.weights.moved: ...``).
 
 Numbers are strict: integer fields take integers only (``true`` and ``2.0`` are refused),
@@ -24,6 +24,7 @@ from mirl_env.constants import Action
 from mirl_env.files import read_yaml_mapping
 from mirl_env.interaction import MACROS, MAX_MACRO_LENGTH, STRATEGIES, is_pure_equilibrium
 from mirl_env.maps import config_dir, is_shipped_name, map_path
+from mirl_env.names import ALIASES, explicit_name
 
 __all__ = [
     "MAX_CONFIG_BYTES",
@@ -263,7 +264,7 @@ class SubjectConfig(_Strict):
 
 
 class EnvConfig(_Strict):
-    """A whole world. ``EnvConfig.load("hallway")`` reads ``configs/hallway.yaml``."""
+    """A whole world. ``EnvConfig.load("hallway-v2")`` reads ``configs/hallway-v2.yaml``."""
 
     name: str
     #: A shipped map name (configs/maps/NAME.txt) or a path, relative to the config file
@@ -349,10 +350,10 @@ CONFIG_SUFFIXES = (".yaml", ".yml")
 
 
 def _config_path(name_or_path: str | os.PathLike[str], *, relative_to: Path | None = None) -> Path:
-    """The YAML file of a config argument: a shipped name's ``configs/NAME.yaml``, else the
-    path (relative to ``relative_to``, the directory of the config that names it, if given)."""
+    """The YAML file of a config argument: a shipped name's ``configs/NAME.yaml`` (NAME explicit:
+    :func:`explicit_name`), else the path (relative to ``relative_to``, if given)."""
     if is_shipped_name(name_or_path, CONFIG_SUFFIXES):
-        name = str(name_or_path)
+        name = explicit_name(str(name_or_path))
         shipped = config_dir() / f"{name}.yaml"
         if not shipped.is_file():
             names = sorted(p.stem for p in config_dir().glob("*.yaml"))
@@ -371,7 +372,9 @@ def _config_path(name_or_path: str | os.PathLike[str], *, relative_to: Path | No
     if not path.exists():  # a FIFO or a device exists: reading it says it is not a regular file
         stem = path.name.rsplit(".", 1)[0]
         shipped_too = (
-            relative_to is None and str(name_or_path) == path.name and (config_dir() / f"{stem}.yaml").is_file()
+            relative_to is None
+            and str(name_or_path) == path.name
+            and (stem in ALIASES or (config_dir() / f"{stem}.yaml").is_file())
         )
         hint = f" (the shipped config is named without the suffix: {stem})" if shipped_too else ""
         raise ConfigError(f"{path}: no such config file{hint}")
@@ -414,13 +417,15 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def load_config(name_or_path: str | os.PathLike[str]) -> EnvConfig:
-    """Load a config by shipped name (``"hallway"``, ``"office"``) or from a YAML path.
+    """Load a config by shipped name (``"hallway-v2"``, ``"office-v0"``) or from a YAML path.
 
     Names and paths, one rule whatever the working directory holds:
 
     * a ``str`` with no path separator and no ``.yaml`` / ``.yml`` suffix is a shipped
-      name: ``"hallway"`` is always ``configs/hallway.yaml``, even beside a file or directory
-      called ``hallway`` (write ``./hallway`` for that);
+      name: ``"hallway-v1"`` is always ``configs/hallway-v1.yaml``, even beside a file or
+      directory called ``hallway-v1`` (write ``./hallway-v1`` for that). A bare name is the
+      current version: ``"hallway"`` is ``"hallway-v2"`` (:mod:`mirl_env.names`; the v0
+      world is ``"hallway-v0"``), and the config it loads carries the explicit name;
     * anything else is a path: ``./hallway``, ``my/x.yaml``, ``x.yaml``, a :class:`pathlib.Path`.
 
     Maps follow the same rule with ``.txt`` (:func:`mirl_env.maps.is_shipped_name`): a

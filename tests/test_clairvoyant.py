@@ -76,7 +76,11 @@ def _fixed_start(name: str) -> WorldModel:
 
 
 def _models() -> list[WorldModel]:
-    return [world_model(resolve_config("hallway")), world_model(resolve_config("office")), _fixed_start("hallway")]
+    return [
+        world_model(resolve_config("hallway-v0")),
+        world_model(resolve_config("office-v0")),
+        _fixed_start("hallway-v0"),
+    ]
 
 
 # --- the future does not depend on L ------------------------------------------------------------
@@ -242,7 +246,7 @@ def test_the_search_from_a_later_time_and_pose(tiny: WorldModel) -> None:
 
 def test_clairvoyant_trials_succeed_exactly_when_the_bound_says(tiny_config: Path) -> None:
     bounds = []
-    for config, seeds in (("hallway", range(12)), (str(tiny_config), range(24))):
+    for config, seeds in (("hallway-v0", range(12)), (str(tiny_config), range(24))):
         for seed in seeds:
             r = run_trial(config, "clairvoyant", seed=seed, observe_steps=100)
             assert r.success == r.bound, (config, seed, r.outcome)
@@ -254,12 +258,12 @@ def test_clairvoyant_trials_succeed_exactly_when_the_bound_says(tiny_config: Pat
                 assert r.bound_steps is None
                 assert r.notes == ["no undetected route in this episode"]
             bounds.append((config, r.bound))
-    assert {b for c, b in bounds if c != "hallway"} == {True, False}
+    assert {b for c, b in bounds if c != "hallway-v0"} == {True, False}
 
 
 def test_every_trial_records_the_bound() -> None:
-    r = run_trial("hallway", "random", seed=3, observe_steps=20)
-    again = run_trial("hallway", "clairvoyant", seed=3, observe_steps=20)
+    r = run_trial("hallway-v0", "random", seed=3, observe_steps=20)
+    again = run_trial("hallway-v0", "clairvoyant", seed=3, observe_steps=20)
     assert (r.bound, r.bound_steps) == (again.bound, again.bound_steps)  # the episode's, not the method's
     d = r.as_dict()
     assert d["bound"] is r.bound

@@ -268,7 +268,7 @@ def test_map_with_unknown_character(
     rows = list(HALLWAY.rows)
     rows[3] = rows[3][:4] + "?" + rows[3][5:]  # line 4, column 5
     (conf_dir / "broken_map.txt").write_text("\n".join(rows) + "\n", encoding="utf-8")
-    config = (Path(__file__).resolve().parent.parent / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    config = (Path(__file__).resolve().parent.parent / "configs" / "hallway-v0.yaml").read_text(encoding="utf-8")
     config = config.replace("name: hallway", "name: broken").replace("map: hallway", "map: broken_map.txt")
     assert "map: broken_map.txt" in config
     (conf_dir / "broken.yaml").write_text(config, encoding="utf-8")
@@ -289,7 +289,7 @@ def test_config_with_relative_map_path_works(
     conf_dir = tmp_path / "conf"
     conf_dir.mkdir()
     (conf_dir / "copy.txt").write_text(str(HALLWAY) + "\n", encoding="utf-8")
-    config = (Path(__file__).resolve().parent.parent / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    config = (Path(__file__).resolve().parent.parent / "configs" / "hallway-v0.yaml").read_text(encoding="utf-8")
     (conf_dir / "copy.yaml").write_text(config.replace("map: hallway", "map: copy.txt"), encoding="utf-8")
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "logs"
@@ -348,7 +348,7 @@ def test_user_errors_are_one_line_and_exit_2(
     (tmp_path / "torn" / "results.csv").write_text("".join([*good[:2], 'b,"hallway,x\n', *good[2:5]]))
     (tmp_path / "garbage" / "results.sqlite").write_text("not a database\n" * 100)
     (tmp_path / "file").write_text("not a directory\n")
-    spec = "name: s\nruns_per_point: 1\nfactors: {config: [hallway], method: [random, known-policy], "
+    spec = "name: s\nruns_per_point: 1\nfactors: {config: [hallway-v0], method: [random, known-policy], "
     spec += "observability: [0.3], observe_steps: [10]}\n"
     (tmp_path / "spec.yaml").write_text(spec)
     (tmp_path / "huge.yaml").write_text(spec.replace("runs_per_point: 1", "runs_per_point: 1000000000"))

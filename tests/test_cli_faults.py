@@ -160,7 +160,9 @@ factors:
 """
 
 
-def _spec(tmp_path: Path, config: str = "hallway", method: str = "random", obs: str = "0.3", extra: str = "") -> Path:
+def _spec(
+    tmp_path: Path, config: str = "hallway-v0", method: str = "random", obs: str = "0.3", extra: str = ""
+) -> Path:
     path = tmp_path / "spec.yaml"
     text = SPEC.replace("CONFIG", config).replace("METHOD", method).replace("OBS", obs)
     path.write_text(text + textwrap.dedent(extra), encoding="utf-8")
@@ -183,10 +185,10 @@ def _files(tmp_path: Path) -> None:
     """Configs of every kind of fault, in ``tmp_path/cfgs``."""
     cfgs = tmp_path / "cfgs"
     cfgs.mkdir()
-    (cfgs / "no-map-file.yaml").write_text("extends: hallway\nmap: nowhere.txt\n")
+    (cfgs / "no-map-file.yaml").write_text("extends: hallway-v0\nmap: nowhere.txt\n")
     (cfgs / "bad.txt").write_text("#####\n#S.G#\n##Z##\n")
-    (cfgs / "bad-map.yaml").write_text("extends: hallway\nmap: bad.txt\n")
-    (cfgs / "own-map.yaml").write_text("extends: hallway\nmap: copy.txt\n")
+    (cfgs / "bad-map.yaml").write_text("extends: hallway-v0\nmap: bad.txt\n")
+    (cfgs / "own-map.yaml").write_text("extends: hallway-v0\nmap: copy.txt\n")
     (cfgs / "copy.txt").write_text((config_dir() / "maps" / "hallway.txt").read_text())
     _rl_model(tmp_path / "models" / "other-world", "hallway", 1.0)
 
@@ -200,7 +202,7 @@ def _files(tmp_path: Path) -> None:
         ({"config": "cfgs/bad-map.yaml"}, ["its map does not load", "bad.txt, line 3, column 3: unknown character"]),
         (
             {"method": "rl", "extra": "method_options: {rl: {model: models/missing}}\n"},
-            ["method_options.rl: cannot run at config 'hallway', observability 0.3", "models/missing/env.json"],
+            ["method_options.rl: cannot run at config 'hallway-v0', observability 0.3", "models/missing/env.json"],
         ),
         (
             {"method": "rl", "extra": "method_options: {rl: {model: models/other-world}}\n"},
@@ -234,7 +236,7 @@ def test_a_spec_naming_usable_files_runs(
     code, _, err = run(capsys, "sweep", spec, "--out", "out", "--quiet")
     assert code == 0, err
     rows = read_results(tmp_path / "out")
-    assert sorted(r["config"] for r in rows) == ["cfgs/own-map.yaml", "hallway"]
+    assert sorted(r["config"] for r in rows) == ["cfgs/own-map.yaml", "hallway-v0"]
     assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
 
 
@@ -262,7 +264,7 @@ def test_run_sweep_checks_a_spec_that_did_not_come_from_a_file(tmp_path: Path, m
         {
             "name": "made",
             "runs_per_point": 1,
-            "factors": {"config": ["hallway", "gone.yaml"], "method": ["random"], "observability": [0.3]}
+            "factors": {"config": ["hallway-v0", "gone.yaml"], "method": ["random"], "observability": [0.3]}
             | {"observe_steps": [5]},
         }
     )
@@ -278,7 +280,7 @@ def test_run_sweep_checks_a_spec_that_did_not_come_from_a_file(tmp_path: Path, m
 def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 30-step log of the hallway at full observability, with ground truth."""
     out = tmp_path_factory.mktemp("record")
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", str(out), "--quiet"]) == 0
     return out / "episode-00000.jsonl"
 

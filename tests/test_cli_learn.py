@@ -24,7 +24,7 @@ def one_json(stdout: str) -> dict:
     return json.loads(lines[0])
 
 
-PENETRATE = ["penetrate", "--config", "hallway", "--method", "known-policy", "--observability", "0.3"]
+PENETRATE = ["penetrate", "--config", "hallway-v0", "--method", "known-policy", "--observability", "0.3"]
 
 
 def test_penetrate_json_writes_log_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -82,7 +82,7 @@ def test_penetrate_max_steps_caps_the_episode(tmp_path: Path, capsys: pytest.Cap
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp("record")
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "2", "--steps", "300"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "2", "--steps", "300"]
     code = main([*argv, "--out", str(out), "--quiet"])
     assert code == 0
     logs = sorted(out.glob("*.jsonl"))

@@ -14,13 +14,13 @@ from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.maps import config_dir
 from mirl_env.world import world_model
 
-HALLWAY_YAML = (config_dir() / "hallway.yaml").read_text(encoding="utf-8")
+HALLWAY_YAML = (config_dir() / "hallway-v0.yaml").read_text(encoding="utf-8")
 W0 = "{moved: 1.0, turn_around@ends: 0.1, turn_around@other: -1.0}"
 
 
 def _once(text: str, old: str, new: str) -> str:
     """Replace the first occurrence of ``old``, insisting that it is there."""
-    assert old in text, f"{old!r} not in the shipped hallway.yaml any more"
+    assert old in text, f"{old!r} not in the shipped hallway-v0.yaml any more"
     return text.replace(old, new, 1)
 
 
@@ -41,9 +41,9 @@ def _load_error(tmp_path: Path, text: str) -> tuple[Path, str]:
 
 
 def test_hallway_config_loads() -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     assert isinstance(cfg, EnvConfig)
-    assert cfg.name == "hallway"
+    assert cfg.name == "hallway-v0"
     assert cfg.max_steps == 400
     assert cfg.agent_names == ("patroller_0", "patroller_1")
     assert cfg.patrollers.success == pytest.approx(0.67)
@@ -63,8 +63,8 @@ def test_hallway_config_loads() -> None:
 
 
 def test_office_config_loads() -> None:
-    cfg = load_config("office")
-    assert cfg.name == "office"
+    cfg = load_config("office-v0")
+    assert cfg.name == "office-v0"
     assert len(cfg.agent_names) == 2
     assert {"enter_room", "in_room", "leave_room", "moved"} <= set(cfg.patrollers.features)
     for agent in cfg.patrollers.agents.values():
@@ -72,16 +72,16 @@ def test_office_config_loads() -> None:
 
 
 def test_load_by_path_equals_by_name(tmp_path: Path) -> None:
-    by_name = load_config("hallway")
+    by_name = load_config("hallway-v0")
     by_path = load_config(_write(tmp_path, HALLWAY_YAML))
     assert by_path == by_name
-    assert EnvConfig.load("hallway") == by_name
+    assert EnvConfig.load("hallway-v0") == by_name
 
 
 def test_from_dict_roundtrip() -> None:
     data = yaml.safe_load(HALLWAY_YAML)
     cfg = EnvConfig.from_dict(data, source="mine.yaml")
-    assert cfg == load_config("hallway")
+    assert cfg == load_config("hallway-v0")
     assert EnvConfig.from_dict(cfg.model_dump()) == cfg
 
 
@@ -244,7 +244,7 @@ def test_missing_required_field(tmp_path: Path) -> None:
 
 
 def test_override_observability_shortcut() -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     new = cfg.with_overrides(observability=0.3)
     assert new.sensing.observability == pytest.approx(0.3)
     assert cfg.sensing.observability is None
@@ -253,7 +253,7 @@ def test_override_observability_shortcut() -> None:
 
 
 def test_override_section_field() -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     new = cfg.with_overrides(sensing__detection_radius=2.0)
     assert new.sensing.detection_radius == pytest.approx(2.0)
     assert cfg.sensing.detection_radius == pytest.approx(3.0)
@@ -270,13 +270,13 @@ def test_override_section_field() -> None:
     ],
 )
 def test_other_overrides(overrides: dict[str, object], check: Callable[[EnvConfig], bool]) -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     assert check(cfg.with_overrides(**overrides))
-    assert cfg == load_config("hallway")
+    assert cfg == load_config("hallway-v0")
 
 
 def test_config_is_frozen() -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     with pytest.raises(pydantic.ValidationError):
         cfg.max_steps = 3  # type: ignore[misc]
     with pytest.raises(pydantic.ValidationError):
@@ -297,7 +297,7 @@ def test_config_is_frozen() -> None:
     ],
 )
 def test_bad_overrides(overrides: dict[str, object], fragment: str) -> None:
-    cfg = load_config("hallway")
+    cfg = load_config("hallway-v0")
     with pytest.raises(ConfigError) as info:
         cfg.with_overrides(**overrides)
     assert fragment in str(info.value)
@@ -316,7 +316,7 @@ def test_bad_overrides(overrides: dict[str, object], fragment: str) -> None:
     ],
 )
 def test_zone_outside_map_names_zone(zones: dict[str, list[list[int]]], bad: str) -> None:
-    cfg = load_config("hallway").with_overrides(patrollers__zones=zones)
+    cfg = load_config("hallway-v0").with_overrides(patrollers__zones=zones)
     with pytest.raises(ConfigError) as info:
         world_model(cfg)
     msg = str(info.value)
@@ -325,7 +325,7 @@ def test_zone_outside_map_names_zone(zones: dict[str, list[list[int]]], bad: str
 
 
 def test_zone_on_walls_only_names_zone() -> None:
-    cfg = load_config("hallway").with_overrides(patrollers__zones={"ends": [[0, 7, 0, 8]], "solid": [[2, 3, 3, 6]]})
+    cfg = load_config("hallway-v0").with_overrides(patrollers__zones={"ends": [[0, 7, 0, 8]], "solid": [[2, 3, 3, 6]]})
     with pytest.raises(ConfigError, match=r"zones\.solid"):
         world_model(cfg)
 

@@ -12,7 +12,7 @@ from mirl_learn.learners.dynamics import estimate_noise, estimated_model
 
 @pytest.mark.parametrize(
     ("config", "failure", "success"),
-    [("hallway-v2-misspecified", "stall", 0.9), ("hallway", "uniform", 0.67), ("office-v2", "stall", 0.9)],
+    [("hallway-v2-misspecified", "stall", 0.9), ("hallway-v0", "uniform", 0.67), ("office-v2", "stall", 0.9)],
 )
 def test_the_estimate_recovers_the_worlds_noise_from_what_l_told_it(config: str, failure: str, success: float) -> None:
     """Watching 200 steps at observability 0.43, L finds what a failure does and the success

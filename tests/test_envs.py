@@ -28,9 +28,9 @@ from mirl_env.constants import Action
 from mirl_env.envs.patrol import PatrolParallelEnv
 from mirl_env.envs.penetrate import PenetrateEnv
 
-MAPS = ["hallway", "office"]
-GYM_IDS = {"hallway": "mirl/Penetrate-Hallway-v0", "office": "mirl/Penetrate-Office-v0"}
-PZ_IDS = {"hallway": "mirl/Patrol-Hallway-v0", "office": "mirl/Patrol-Office-v0"}
+MAPS = ["hallway-v0", "office-v0"]
+GYM_IDS = {"hallway-v0": "mirl/Penetrate-Hallway-v0", "office-v0": "mirl/Penetrate-Office-v0"}
+PZ_IDS = {"hallway-v0": "mirl/Patrol-Hallway-v0", "office-v0": "mirl/Patrol-Office-v0"}
 MIRL_GYM_IDS = sorted(i for i in gymnasium.registry if i.startswith("mirl/"))
 
 
@@ -147,7 +147,7 @@ def test_gymnasium_make_builds_the_map(map_name: str) -> None:
 def test_pettingzoo_make_parallel() -> None:
     env = pettingzoo.make("parallel", "mirl/Patrol-Hallway-v0")
     assert isinstance(env, PatrolParallelEnv)
-    assert env.config.name == "hallway"
+    assert env.config.name == "hallway-v0"
     obs, _infos = env.reset(seed=0)
     assert set(obs) == set(env.possible_agents) == {"patroller_0", "patroller_1", SUBJECT}
     obs, *_ = env.step(dict.fromkeys(env.agents, int(Action.STOP)))
@@ -157,7 +157,7 @@ def test_pettingzoo_make_parallel() -> None:
 def test_pettingzoo_make_aec() -> None:
     env = pettingzoo.make("aec", "mirl/Patrol-Office-v0")
     assert isinstance(env.unwrapped, PatrolParallelEnv)
-    assert env.unwrapped.config.name == "office"
+    assert env.unwrapped.config.name == "office-v0"
     env.reset(seed=0)
     assert env.agent_selection in env.possible_agents
     for _ in range(6):
@@ -261,7 +261,7 @@ def test_gym_env_different_seeds_differ(map_name: str) -> None:
 
 
 def test_reset_without_seed_continues_the_stream() -> None:
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     first, _ = env.reset(seed=4)
     starts = {tuple(np.round(env.state(), 6))}
     for _ in range(5):
@@ -327,7 +327,7 @@ def test_random_actions_keep_invariants(map_name: str, seed: int, actions: list[
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), actions=st.lists(st.integers(0, 4), max_size=200))
 def test_gym_action_masks_match_next_pose(seed: int, actions: list[int]) -> None:
-    env = mirl_env.PenetrateEnv(map="hallway")
+    env = mirl_env.PenetrateEnv(map="hallway-v0")
     obs, _ = env.reset(seed=seed)
     for a in actions:
         mask = env.action_masks()
@@ -355,7 +355,7 @@ def test_gym_env_rejects_invalid_actions(map_name: str, bad: Any) -> None:
 
 @pytest.mark.parametrize("good", [0, np.int64(1), np.int32(2), np.array(3), Action.TURN_AROUND, 4.0])
 def test_gym_env_accepts_integral_actions(good: Any) -> None:
-    env = gymnasium.make(GYM_IDS["hallway"])
+    env = gymnasium.make(GYM_IDS["hallway-v0"])
     env.reset(seed=0, options={"patrollers": FAR_AWAY})
     obs, _reward, _terminated, _truncated, info = env.step(good)
     assert env.observation_space.contains(obs)
@@ -363,7 +363,7 @@ def test_gym_env_accepts_integral_actions(good: Any) -> None:
 
 
 def test_parallel_env_missing_agent_named() -> None:
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     env.reset(seed=0)
     actions = dict.fromkeys(["patroller_0", "patroller_1"], 1)
     with pytest.raises(ValueError, match="subject"):
@@ -371,7 +371,7 @@ def test_parallel_env_missing_agent_named() -> None:
 
 
 def test_parallel_env_unknown_agent_named() -> None:
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     env.reset(seed=0)
     actions = dict.fromkeys([*env.agents, "intruder_7"], 1)
     with pytest.raises(ValueError, match="intruder_7"):
@@ -380,7 +380,7 @@ def test_parallel_env_unknown_agent_named() -> None:
 
 @pytest.mark.parametrize("bad", [9, -1, "x", 2.5])
 def test_parallel_env_invalid_action_names_the_agent(bad: Any) -> None:
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     env.reset(seed=0)
     actions: dict[str, Any] = dict.fromkeys(env.agents, 1)
     actions["patroller_1"] = bad
@@ -389,7 +389,7 @@ def test_parallel_env_invalid_action_names_the_agent(bad: Any) -> None:
 
 
 def test_parallel_env_step_after_end_raises() -> None:
-    env = mirl_env.parallel_env(max_steps=3)
+    env = mirl_env.parallel_env(map="hallway-v0", max_steps=3)
     env.reset(seed=0, options={"patrollers": FAR_AWAY})
     for _ in range(3):
         _obs, _rewards, terms, truncs, _infos = env.step(dict.fromkeys(env.agents, int(Action.STOP)))
@@ -408,7 +408,7 @@ def test_gym_env_step_after_end_raises_until_reset(start: list[tuple[int, int, i
     stepped on, and paid +1 for every step taken on the goal."""
     from mirl_learn.subject.paths import shortest_path_policy
 
-    env = PenetrateEnv(map="hallway", subject__success=1.0, max_steps=40 if start else 3)
+    env = PenetrateEnv(map="hallway-v0", subject__success=1.0, max_steps=40 if start else 3)
     policy = shortest_path_policy(env.model)
     env.reset(seed=0, options={"patrollers": start})
     terminated = truncated = False
@@ -462,7 +462,7 @@ def test_aec_env_after_the_end() -> None:
 
 
 def test_parallel_env_max_cycles_alias() -> None:
-    env = mirl_env.parallel_env(max_cycles=5)
+    env = mirl_env.parallel_env(map="hallway-v0", max_cycles=5)
     env.reset(seed=0, options={"patrollers": FAR_AWAY})
     n = 0
     while env.agents:
@@ -473,7 +473,7 @@ def test_parallel_env_max_cycles_alias() -> None:
 
 
 def test_gym_env_wrong_number_of_start_poses() -> None:
-    env = gymnasium.make(GYM_IDS["hallway"])
+    env = gymnasium.make(GYM_IDS["hallway-v0"])
     with pytest.raises(ValueError, match="2"):
         env.reset(seed=0, options={"patrollers": [(0, 7, 1)]})
 
@@ -482,10 +482,10 @@ def test_gym_env_wrong_number_of_start_poses() -> None:
 def test_reset_options_place_patrollers(make: str) -> None:
     poses = [(3, 1, 2), (16, 4, 3)]
     if make == "gym":
-        env: Any = gymnasium.make(GYM_IDS["hallway"]).unwrapped
+        env: Any = gymnasium.make(GYM_IDS["hallway-v0"]).unwrapped
         env.reset(seed=0, options={"patrollers": poses})
     else:
-        env = mirl_env.parallel_env()
+        env = mirl_env.parallel_env(map="hallway-v0")
         env.reset(seed=0, options={"patrollers": poses})
     assert [env.world.pose_rc(p) for p in env.world.patrollers] == poses
     assert env.world.pose_rc(env.world.subject, subject=True)[:2] == HALLWAY_START
@@ -528,7 +528,7 @@ def test_gym_render_rgb_array(map_name: str) -> None:
 
 @pytest.mark.parametrize("mode", ["ansi", "rgb_array"])
 def test_parallel_render(mode: str) -> None:
-    env = mirl_env.parallel_env(render_mode=mode)
+    env = mirl_env.parallel_env(map="hallway-v0", render_mode=mode)
     env.reset(seed=0)
     grid = env.model.grid_map
     out = env.render()
@@ -541,13 +541,13 @@ def test_parallel_render(mode: str) -> None:
 
 
 def test_render_fps_in_metadata() -> None:
-    for metadata in (PenetrateEnv.metadata, PatrolParallelEnv.metadata, gymnasium.make(GYM_IDS["office"]).metadata):
+    for metadata in (PenetrateEnv.metadata, PatrolParallelEnv.metadata, gymnasium.make(GYM_IDS["office-v0"]).metadata):
         assert metadata["render_fps"] > 0
         assert set(metadata["render_modes"]) == {"ansi", "rgb_array", "human"}
 
 
 def test_render_mode_none_returns_none() -> None:
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     env.reset(seed=0)
     assert env.render() is None
 
@@ -559,7 +559,7 @@ def test_invalid_render_mode_rejected() -> None:
 
 def test_gym_human_render_without_pygame(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "pygame", None)
-    env = gymnasium.make(GYM_IDS["hallway"], render_mode="human")
+    env = gymnasium.make(GYM_IDS["hallway-v0"], render_mode="human")
     env.reset(seed=0)
     with pytest.raises(DependencyNotInstalled, match="pip install"):
         env.render()
@@ -567,7 +567,7 @@ def test_gym_human_render_without_pygame(monkeypatch: pytest.MonkeyPatch) -> Non
 
 def test_parallel_human_render_without_pygame(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "pygame", None)
-    env = mirl_env.parallel_env(render_mode="human")
+    env = mirl_env.parallel_env(map="hallway-v0", render_mode="human")
     env.reset(seed=0)
     with pytest.raises(DependencyNotInstalled, match="pip install"):
         env.render()
@@ -575,7 +575,7 @@ def test_parallel_human_render_without_pygame(monkeypatch: pytest.MonkeyPatch) -
 
 def test_gym_human_render_with_dummy_driver(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    env = gymnasium.make(GYM_IDS["hallway"], render_mode="human")
+    env = gymnasium.make(GYM_IDS["hallway-v0"], render_mode="human")
     env.reset(seed=0)
     assert env.render() is None
     for _ in range(3):
@@ -589,7 +589,7 @@ def test_gym_human_render_with_dummy_driver(monkeypatch: pytest.MonkeyPatch) -> 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_subject_reaches_goal_reward(seed: int) -> None:
-    env = mirl_env.parallel_env(subject__success=1.0)
+    env = mirl_env.parallel_env(map="hallway-v0", subject__success=1.0)
     env.reset(seed=seed, options={"patrollers": FAR_AWAY})
     steps = run_to_end(env)
     *before, (_obs, rewards, terms, truncs, infos) = steps
@@ -607,7 +607,7 @@ def test_subject_reaches_goal_reward(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", range(5))
 def test_subject_detected_reward(seed: int) -> None:
-    env = mirl_env.parallel_env(subject__success=1.0)
+    env = mirl_env.parallel_env(map="hallway-v0", subject__success=1.0)
     env.reset(seed=seed, options={"patrollers": IN_THE_WAY})
     steps = run_to_end(env)
     *before, (_obs, rewards, terms, truncs, infos) = steps

@@ -58,7 +58,7 @@ def manual_counts(phi, trajectories, observed=None):
 
 @pytest.fixture(scope="module")
 def hallway():
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 # --------------------------------------------------------------------------- demonstrations

@@ -7,6 +7,7 @@ tests/test_logs.py hold the envs' and the log reader's cases."""
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ import pytest
 from mirl_env.config import ConfigError, EnvConfig, load_config
 from mirl_env.logs import read_episode_log
 from mirl_env.maps import MAX_MAP_CELLS, MapError, config_dir, load_map, map_from_text, office_floor
+from mirl_env.names import NameNotice
 from mirl_env.world import world_model
 from mirl_learn.cli import main
 from mirl_learn.cli.parser import build_parser
@@ -46,7 +48,7 @@ def _once(text: str, old: str, new: str) -> str:
 
 
 def test_every_shipped_config_loads_by_name_with_a_shipped_map() -> None:
-    assert {"hallway", "hallway-v1", "office", "office-v1"} <= set(SHIPPED)
+    assert {"hallway-v0", "hallway-v1", "hallway-v2", "office-v0", "office-v1", "office-v2"} <= set(SHIPPED)
     for name in SHIPPED:
         cfg = load_config(name)
         assert load_map(cfg.map).name in ("hallway", "office"), name
@@ -57,13 +59,13 @@ def test_a_directory_named_like_a_config_does_not_shadow_it(
 ) -> None:
     """Before: `mirl record --out hallway` made `--config hallway` an IsADirectoryError."""
     monkeypatch.chdir(tmp_path)
-    code, _, err = run(capsys, "record", "--config", "hallway", "--steps", "2", "--out", "hallway", "--quiet")
+    code, _, err = run(capsys, "record", "--config", "hallway-v0", "--steps", "2", "--out", "hallway", "--quiet")
     assert code == 0, err
     assert Path("hallway").is_dir()
-    assert load_config("hallway") == load_config(config_dir() / "hallway.yaml")
-    code, _, err = run(capsys, "record", "--config", "hallway", "--steps", "2", "--out", "logs", "--quiet")
+    assert load_config("hallway-v0") == load_config(config_dir() / "hallway-v0.yaml")
+    code, _, err = run(capsys, "record", "--config", "hallway-v0", "--steps", "2", "--out", "logs", "--quiet")
     assert code == 0, err
-    assert read_episode_log(Path("logs/episode-00000.jsonl")).header["config"]["name"] == "hallway"
+    assert read_episode_log(Path("logs/episode-00000.jsonl")).header["config"]["name"] == "hallway-v0"
     code, _, err = run(capsys, "record", "--config", "./hallway", "--steps", "2", "--out", "o", "--quiet")
     assert_one_line_error(code, err, "hallway: a directory, not a config file")
     assert not Path("o").exists()
@@ -72,7 +74,9 @@ def test_a_directory_named_like_a_config_does_not_shadow_it(
 def test_a_file_named_like_a_config_is_read_only_as_a_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     Path("hallway").write_text(_once(HALLWAY_V1, "name: hallway-v1", "name: mine"), encoding="utf-8")
-    assert load_config("hallway").name == "hallway"  # the shipped one, not the file
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NameNotice)
+        assert load_config("hallway").name == "hallway-v2"  # the shipped alias, not the file
     assert load_config("./hallway").name == "mine"
     assert load_config(Path("hallway")).name == "mine"  # a pathlib.Path is always a path
 
@@ -335,7 +339,7 @@ def _record(capsys: pytest.CaptureFixture[str], out: Path, *changes: str) -> tup
         (["--steps", "4"], "5 steps, timeout (now 4 steps)"),
         (["--seed", "1"], ": episode 0 of --seed 1)"),
         (["--observability", "0.5"], "observability None (now 0.5)"),
-        (["--config", "hallway"], "config fields name, patrollers."),
+        (["--config", "hallway-v0"], "config fields name, patrollers."),
     ],
 )
 def test_record_refuses_a_log_recorded_with_other_arguments(

@@ -72,7 +72,7 @@ def test_trigger_in_a_column_and_range_option():
 
 
 def _world(**overrides) -> PatrolWorld:
-    cfg = mirl_env.load_config("hallway").with_overrides(**overrides)
+    cfg = mirl_env.load_config("hallway-v0").with_overrides(**overrides)
     return PatrolWorld(world_model(cfg))
 
 
@@ -127,7 +127,7 @@ def test_interactions_can_be_switched_off():
 
 
 def test_parallel_env_infos_report_the_interaction():
-    env = mirl_env.parallel_env()
+    env = mirl_env.parallel_env(map="hallway-v0")
     env.reset(seed=0, options={"patrollers": [(5, 1, S), (7, 1, N)]})
     for k in range(3):
         _, _, _, _, infos = env.step({**env.true_actions(), "subject": Action.STOP})

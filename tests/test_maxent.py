@@ -14,7 +14,7 @@ from mirl_learn.learners.metrics import near_optimal_agreement, policy_agreement
 
 @pytest.fixture(scope="module")
 def hallway():
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 def _observe(model, steps: int, seed: int) -> np.ndarray:

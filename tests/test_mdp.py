@@ -43,7 +43,7 @@ def small_mdp(**kw) -> TabularMDP:
 
 @pytest.fixture(scope="module")
 def hallway():
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 # --------------------------------------------------------------------------- construction

@@ -24,7 +24,7 @@ TABLE1_EQUILIBRIA = {
 
 
 def watch(f: float, steps: int, seed: int) -> tuple[WorldModel, Observations]:
-    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0").with_overrides(observability=f))
     world = PatrolWorld(model, observability=f)
     world.reset(np.random.default_rng(seed))
     sightings = np.full((world.n, steps + 1), -1, dtype=np.int64)

@@ -21,7 +21,7 @@ FORWARD, STOP = int(Action.FORWARD), int(Action.STOP)
 
 
 def hallway(f: float | None) -> WorldModel:
-    return mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0").with_overrides(observability=f))
 
 
 @dataclass
@@ -243,7 +243,7 @@ def test_bad_sightings_raise_value_error() -> None:
 
 
 def test_log_of_another_map_names_both_hashes(tmp_path: Path) -> None:
-    office = mirl_env.world_model(mirl_env.load_config("office"))
+    office = mirl_env.world_model(mirl_env.load_config("office-v0"))
     hall = hallway(None)
     assert office.grid_map.hash != hall.grid_map.hash
     path = tmp_path / "office.jsonl"

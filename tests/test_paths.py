@@ -52,7 +52,7 @@ def test_a_time_indexed_walk_follows_the_clock_to_the_horizon(corridor) -> None:
 
 
 def test_path_poses_on_the_hallway() -> None:
-    model = mirl_env.world_model(mirl_env.load_config("hallway"))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0"))
     pi = shortest_path_policy(model)
     poses = path_poses(model, pi, model.subject_start)
     assert int(model.subject.pose_cell[poses[-1]]) in model.goal_cells
@@ -64,7 +64,7 @@ def test_path_poses_on_the_hallway() -> None:
 
 
 def test_cell_occupancy_sums_each_cells_headings() -> None:
-    model = mirl_env.world_model(mirl_env.load_config("hallway"))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0"))
     motion = model.patroller
     occ = np.random.default_rng(0).random((7, 2, motion.n_poses))
     cells = cell_occupancy(motion, occ)

@@ -23,7 +23,7 @@ STOP = int(Action.STOP)
 
 @pytest.fixture(scope="module")
 def hallway() -> mirl_env.WorldModel:
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 def tiny(text: str, heading: int = Heading.E, success: float = 0.9) -> SimpleNamespace:
@@ -398,7 +398,7 @@ def test_bad_noise_raises():
 def _hallway_model():
     import mirl_env
 
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 def test_routes_keep_the_correlation_of_a_watching_patroller():

@@ -11,7 +11,7 @@ from mirl_env.constants import GOAL, HALLWAY, Action
 from mirl_env.features import zone_masks
 from mirl_env.world import PatrolWorld, world_model
 
-CONFIGS = ["hallway", "office"]
+CONFIGS = ["hallway-v0", "office-v0"]
 
 
 def _model(name):

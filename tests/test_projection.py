@@ -10,7 +10,7 @@ import mirl_env
 from mirl_env.world import PatrolWorld, WorldModel
 from mirl_learn.learners.projection import occupancy, simulate, visit_counts
 
-MODEL = mirl_env.world_model(mirl_env.load_config("hallway"))
+MODEL = mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 PAT = MODEL.patroller
 # both on the bottom arm, facing each other 4 cells apart: they meet within a few steps
 POSE0 = PAT.pose(16, 4, 1)
@@ -143,7 +143,7 @@ def test_unseen_patroller_starts_uniformly_on_hallway_poses() -> None:
 @pytest.mark.parametrize("seed", [0, 3, 6, 9, 10])
 def test_conditioning_keeps_patrollers_off_watched_cells(seed: int) -> None:
     f, now = 0.3, 80
-    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0").with_overrides(observability=f))
     watched = model.visible_patroller_cells(f)
     world = PatrolWorld(model, observability=f)
     world.reset(np.random.default_rng(seed))

@@ -188,7 +188,7 @@ def test_a_model_file_is_loaded_without_unpickling_it(sb3: None, tmp_path: Path)
     assert 0 <= int(action) < 5
     # the rl method loads the same way
     policy = get_method("rl", model=str(out))
-    run_trial("hallway", policy, observability=OBS, observe_steps=5, seed=0)
+    run_trial("hallway-v0", policy, observability=OBS, observe_steps=5, seed=0)
     assert not marker.exists()
 
 
@@ -346,7 +346,7 @@ def test_load_refuses_another_observability(trained: dict[str, Path]) -> None:
 def test_rl_method_drives_l_as_in_the_gym_env(trained: dict[str, Path], algo: str) -> None:
     """The trial's L is the model acting on the gym env's observation: same episode, same outcome."""
     d = trained[algo]
-    result = run_trial("hallway", "rl", method_options={"model": str(d)}, observability=OBS, seed=5)
+    result = run_trial("hallway-v0", "rl", method_options={"model": str(d)}, observability=OBS, seed=5)
     assert result.method == "rl"
     assert result.lba is None
     env = gym.make(HALLWAY, observability=OBS)
@@ -377,7 +377,7 @@ def test_rl_method_acts_every_step(trained: dict[str, Path], monkeypatch: pytest
         return original(self, view)
 
     monkeypatch.setattr(type(method), "act", spy)
-    result = run_trial("hallway", method, observability=OBS, seed=1)
+    result = run_trial("hallway-v0", method, observability=OBS, seed=1)
     assert len(calls) == result.steps
     assert [v.t for v in calls] == list(range(result.steps))  # it acts from t=0, without an observe phase
     assert all(v.observation.shape == (25,) and v.observation.dtype == np.float32 for v in calls)
@@ -389,9 +389,9 @@ def test_rl_method_acts_every_step(trained: dict[str, Path], monkeypatch: pytest
 def test_rl_method_refuses_a_mismatched_model(trained: dict[str, Path]) -> None:
     opts = {"model": str(trained["ppo"])}
     with pytest.raises(ValueError, match=r"observability 0\.5"):
-        run_trial("hallway", "rl", method_options=opts, observability=0.5)
+        run_trial("hallway-v0", "rl", method_options=opts, observability=0.5)
     with pytest.raises(ValueError, match="this trial's world is map 'office'"):
-        run_trial("office", "rl", method_options=opts, observability=OBS)
+        run_trial("office-v0", "rl", method_options=opts, observability=OBS)
     with pytest.raises(ValueError, match="needs the option model=DIR"):
         get_method("rl")
 
@@ -523,11 +523,11 @@ def test_train_rl_refuses_an_unknown_env_id(tmp_path: Path, capsys: pytest.Captu
 
 def test_trial_outcomes_are_the_sweep_rows_of_the_given_seeds() -> None:
     """The RL comparison runs trials through the sweep's one runner, on episode seeds 0..N-1."""
-    rows = trial_outcomes("hallway", "random", [3, 0, 1], observability=OBS, observe_steps=20, workers=1)
+    rows = trial_outcomes("hallway-v0", "random", [3, 0, 1], observability=OBS, observe_steps=20, workers=1)
     assert [r["seed"] for r in rows] == [3, 0, 1]
     assert all(r["model"] is None and r["error"] == "" and r["lba_patroller_0"] == "" for r in rows)
     for r in rows:
-        t = run_trial("hallway", "random", observability=OBS, observe_steps=20, seed=r["seed"])
+        t = run_trial("hallway-v0", "random", observability=OBS, observe_steps=20, seed=r["seed"])
         assert (r["outcome"], r["steps"], r["go_time"]) == (t.outcome, t.steps, t.go_time)
     assert summarise(rows)["n"] == 3
     with pytest.raises(RuntimeError, match=r"failed; the first: .*no-such-config"):

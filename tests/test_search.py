@@ -127,7 +127,7 @@ def test_expected_features_count_only_the_moves_l_tells_apart() -> None:
     from mirl_learn.learners.objective import PatrollerTerms
     from mirl_learn.learners.observations import identifiable_actions
 
-    model, obs = _watch("office", 0.43, 200, seed=0)
+    model, obs = _watch("office-v0", 0.43, 200, seed=0)
     p = PatrollerTerms(model, obs, 0, without_interactions=False)
     told = identifiable_actions(model.patroller.next_pose)
     assert (~told).any()
@@ -135,7 +135,7 @@ def test_expected_features_count_only_the_moves_l_tells_apart() -> None:
     assert not p.phi_seen[~obs.observed_states].any()
 
 
-@pytest.mark.parametrize("config", ["office", "office-v2", "hallway-v2"])
+@pytest.mark.parametrize("config", ["office-v0", "office-v2", "hallway-v2"])
 def test_observed_and_expected_features_agree_under_the_true_policy(config: str) -> None:
     """With everything visible for 1,500 steps, the features L counts in what it saw match
     the exact expectation of the same count under the true policy, feature by feature,

@@ -77,7 +77,7 @@ def exact_value(mdp: TabularMDP, policy) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def hallway():
-    return mirl_env.world_model(mirl_env.load_config("hallway"))
+    return mirl_env.world_model(mirl_env.load_config("hallway-v0"))
 
 
 # --------------------------------------------------------------------------- hand-made chain

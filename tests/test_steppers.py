@@ -23,7 +23,7 @@ UNEVEN = {"stop": ["stop"], "sidestep": ["forward", "forward"], "turn_around": [
 
 
 def _uneven(equilibrium: tuple[str, str] = ("stop", "sidestep")) -> EnvConfig:
-    return load_config("hallway").with_overrides(interaction__macros=UNEVEN, equilibrium=list(equilibrium))
+    return load_config("hallway-v0").with_overrides(interaction__macros=UNEVEN, equilibrium=list(equilibrium))
 
 
 def _run_both(models: list[WorldModel], profiles: list[tuple[str, str]], *, steps: int, seed: int) -> tuple[int, int]:
@@ -59,7 +59,7 @@ def _run_both(models: list[WorldModel], profiles: list[tuple[str, str]], *, step
     return steps * B, interacting_steps
 
 
-@pytest.mark.parametrize("name", ["hallway", "office"])
+@pytest.mark.parametrize("name", ["hallway-v0", "office-v0"])
 def test_scalar_and_batch_steppers_agree(name: str) -> None:
     model = world_model(load_config(name))
     compared, interacting = _run_both([model] * 16, [tuple(model.config.interaction.equilibrium)], steps=650, seed=1)
@@ -112,10 +112,10 @@ def test_macros_whose_first_actions_collide_are_refused() -> None:
     from mirl_env.config import ConfigError
 
     with pytest.raises(ConfigError, match="both start with 'forward'"):
-        load_config("hallway").with_overrides(interaction__macros={"stop": ["forward"]})
+        load_config("hallway-v0").with_overrides(interaction__macros={"stop": ["forward"]})
     with pytest.raises(ConfigError, match="1 to 3 actions"):
-        load_config("hallway").with_overrides(interaction__macros={"stop": ["stop"] * 4})
-    model = world_model(load_config("hallway"))
+        load_config("hallway-v0").with_overrides(interaction__macros={"stop": ["stop"] * 4})
+    model = world_model(load_config("hallway-v0"))
     with pytest.raises(ValueError, match="both start with FORWARD"):
         compile_interaction(
             model.grid_map, model.patroller, macros={s: [Action.FORWARD] for s in model.interaction.strategies}

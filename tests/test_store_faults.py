@@ -46,7 +46,7 @@ name: faults
 root_seed: 7
 runs_per_point: 4
 factors:
-  config: [hallway]
+  config: [hallway-v0]
   method: [random]
   observability: [0.3]
   observe_steps: [10]
@@ -59,7 +59,7 @@ name: faults-slow
 root_seed: 7
 runs_per_point: 12
 factors:
-  config: [hallway]
+  config: [hallway-v0]
   method: [known-policy]
   observability: [0.3]
   observe_steps: [10]
@@ -482,7 +482,7 @@ def test_a_signal_mid_sweep_stops_it_cleanly_and_it_resumes(tmp_path, sig, to_gr
 
 def _own_config(directory: Path) -> Path:
     """A copy of the hallway config with its own map file beside it, and a config that extends it."""
-    text = (ROOT / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    text = (ROOT / "configs" / "hallway-v0.yaml").read_text(encoding="utf-8")
     (directory / "hallway.txt").write_text((ROOT / "configs" / "maps" / "hallway.txt").read_text(), encoding="utf-8")
     (directory / "base.yaml").write_text(text.replace("map: hallway\n", "map: hallway.txt\n"), encoding="utf-8")
     mine = directory / "mine.yaml"
@@ -506,7 +506,7 @@ def test_a_config_or_map_edited_between_runs_is_refused_unless_forced(tmp_path, 
     field that changed, the rows as they were; with --force-identity it goes on (keeping
     every row) and the new identity is the store's from then on."""
     mine = _own_config(tmp_path)
-    spec = _spec(tmp_path, SPEC.replace("config: [hallway]", f"config: [{mine}]"))
+    spec = _spec(tmp_path, SPEC.replace("config: [hallway-v0]", f"config: [{mine}]"))
     out = tmp_path / "out"
     partial = ["--runs-per-point", "2"] if first_run == "partial" else []
     assert _sweep(capsys, spec, out, *partial)[0] == 0

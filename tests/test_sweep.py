@@ -37,7 +37,7 @@ name: small
 root_seed: 7
 runs_per_point: 2
 factors:
-  config: [hallway]
+  config: [hallway-v0]
   method: [known-policy, random]
   observability: [0.3]
   observe_steps: [20]
@@ -113,7 +113,7 @@ def test_the_episode_limit_reaches_the_trial(tmp_path):
 
 
 def test_the_columns_of_the_shipped_configs(tmp_path):
-    spec = load_spec(_spec(tmp_path, SMALL.replace("config: [hallway]", "config: [hallway, office]")))
+    spec = load_spec(_spec(tmp_path, SMALL.replace("config: [hallway-v0]", "config: [hallway-v0, office-v0]")))
     assert spec_columns(spec) == COLUMNS
     assert COLUMNS[14:17] == ["lba_joint", "lba_patroller_0", "lba_patroller_1"]
     assert len(COLUMNS) == len(set(COLUMNS))
@@ -123,12 +123,12 @@ def test_the_columns_of_the_shipped_configs(tmp_path):
 
 def test_the_columns_follow_the_configs_agents(tmp_path):
     """A config whose patrollers have other names gets its own accuracy columns."""
-    text = (Path(__file__).resolve().parents[1] / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[1] / "configs" / "hallway-v0.yaml").read_text(encoding="utf-8")
     renamed = text.replace("name: hallway", "name: renamed").replace("patroller_0:", "alice:")
     renamed = renamed.replace("patroller_1:", "bob:")
     (tmp_path / "renamed.yaml").write_text(renamed, encoding="utf-8")
     config = str(tmp_path / "renamed.yaml")
-    spec_text = SMALL.replace("config: [hallway]", f"config: [{config}, hallway]").replace(
+    spec_text = SMALL.replace("config: [hallway-v0]", f"config: [{config}, hallway-v0]").replace(
         "method: [known-policy, random]", "method: [mirl]"
     )
     spec = load_spec(_spec(tmp_path, spec_text.replace("runs_per_point: 2", "runs_per_point: 1")))
@@ -146,8 +146,8 @@ def test_the_columns_follow_the_configs_agents(tmp_path):
     assert rows[config]["error"] == "", rows[config]["error"]
     assert rows[config]["lba_alice"] != ""
     assert rows[config]["lba_patroller_0"] == ""
-    assert rows["hallway"]["lba_patroller_0"] != ""
-    assert rows["hallway"]["lba_alice"] == ""
+    assert rows["hallway-v0"]["lba_patroller_0"] != ""
+    assert rows["hallway-v0"]["lba_alice"] == ""
     # one trial's own row has its own agents' columns
     one = run_one(next(t for t in trials(spec) if t.config == config))
     assert [c for c in one if c.startswith("lba_")] == ["lba_joint", "lba_alice", "lba_bob"]
@@ -186,7 +186,7 @@ def test_a_results_csv_of_before_the_store_is_imported_and_needs_force_identity(
         (("observe_steps: [20]", "observe_steps: [-3]"), "factors.observe_steps"),
         (("observe_steps: [20]", "observe_steps: [20]\n  max_steps: [0]"), "factors.max_steps"),
         (("name: small", "name: small\nflavour: mint"), "flavour"),
-        (("  config: [hallway]\n", ""), "factors.config"),
+        (("  config: [hallway-v0]\n", ""), "factors.config"),
         (
             ("method: [known-policy, random]", "method: [random, random]"),
             "factors.method: lists 'random' more than once",
@@ -322,9 +322,9 @@ def test_a_sweep_of_another_identity_is_refused_naming_what_differs(tmp_path):
     with pytest.raises(UsageError, match=r"another sweep: spec.root_seed: 7 in the store, 8 now; .*--force-identity"):
         run_sweep(reseeded, out, progress=False)
     # a config file whose content changed is another identity too
-    text = (Path(__file__).resolve().parents[1] / "configs" / "hallway.yaml").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[1] / "configs" / "hallway-v0.yaml").read_text(encoding="utf-8")
     (tmp_path / "mine.yaml").write_text(text, encoding="utf-8")
-    mine = SMALL.replace("config: [hallway]", f"config: [{tmp_path / 'mine.yaml'}]")
+    mine = SMALL.replace("config: [hallway-v0]", f"config: [{tmp_path / 'mine.yaml'}]")
     run_sweep(load_spec(_spec(tmp_path, mine)), tmp_path / "mine", progress=False)
     (tmp_path / "mine.yaml").write_text(text.replace("max_steps: 400", "max_steps: 401"), encoding="utf-8")
     with pytest.raises(UsageError, match=r"configs\..*mine.yaml\.config_sha256"):
@@ -359,7 +359,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch
         return real(config, method, **kwargs)
 
     monkeypatch.setattr(runs, "run_trial", run_trial)
-    text = SMALL.replace("config: [hallway]", "config: [hallway, hallway-v1]")
+    text = SMALL.replace("config: [hallway-v0]", "config: [hallway-v0, hallway-v1]")
     spec = load_spec(_spec(tmp_path, text))
     counts = run_sweep(spec, tmp_path / "out", progress=False)
     assert counts["ran"] == 8
@@ -368,7 +368,7 @@ def test_a_failing_trial_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch
     bad = [r for r in rows if r["config"] == "hallway-v1"]
     assert len(bad) == 4
     assert all(r["outcome"] == "error" and r["error"] == "RuntimeError: the world broke" for r in bad)
-    assert all(r["error"] == "" for r in rows if r["config"] == "hallway")
+    assert all(r["error"] == "" for r in rows if r["config"] == "hallway-v0")
 
 
 def test_failed_trials_run_again_on_a_rerun_unless_no_retry(tmp_path, monkeypatch):

@@ -122,7 +122,7 @@ def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
     assert get_method("test-oracle", tag="x").options == {"tag": "x"}
     with pytest.raises(ValueError, match="nope"):
         get_method("test-oracle", nope=1)
-    result = run_trial("hallway", "test-oracle", observability=0.3, observe_steps=40, seed=2, agent_options=FAST)
+    result = run_trial("hallway-v0", "test-oracle", observability=0.3, observe_steps=40, seed=2, agent_options=FAST)
     assert result.method == "test-oracle"
     assert result.rounds >= 1
     assert "oracle" in result.notes
@@ -132,12 +132,17 @@ def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
     assert result.equilibrium == ("stop", "sidestep")
     # an instance works as well as a name, with its options
     again = run_trial(
-        "hallway", get_method("test-oracle", tag="y"), observability=0.3, observe_steps=40, seed=2, agent_options=FAST
+        "hallway-v0",
+        get_method("test-oracle", tag="y"),
+        observability=0.3,
+        observe_steps=40,
+        seed=2,
+        agent_options=FAST,
     )
     assert "oracle y" in again.notes
     assert (again.outcome, again.steps) == (result.outcome, result.steps)
     # and the oracle plans exactly as known-policy does (same model of the patrollers, same loop)
-    known = run_trial("hallway", "known-policy", observability=0.3, observe_steps=40, seed=2, agent_options=FAST)
+    known = run_trial("hallway-v0", "known-policy", observability=0.3, observe_steps=40, seed=2, agent_options=FAST)
     assert (known.outcome, known.steps, known.go_time) == (result.outcome, result.steps, result.go_time)
     assert known.lba is None
 
@@ -145,7 +150,7 @@ def test_registered_user_method_runs_in_a_trial(registry: None) -> None:
 def test_a_user_policy_of_its_own_kind_runs_in_a_trial(registry: None) -> None:
     register_method("test-wait-then-run")(WaitThenRun)
     policy = get_method("test-wait-then-run")
-    result = run_trial("hallway", policy, observability=0.3, observe_steps=25, seed=4)
+    result = run_trial("hallway-v0", policy, observability=0.3, observe_steps=25, seed=4)
     assert result.method == "test-wait-then-run"
     assert result.go_time == 25  # the first step at which it did not STOP
     assert result.lba is None  # it reports no learned model: no accuracy, no equilibrium
@@ -187,7 +192,7 @@ def test_duplicate_name_raises(registry: None) -> None:
 @pytest.mark.parametrize("method", ["known-policy", "random"])
 def test_methods_that_learn_nothing_report_no_model(method: str) -> None:
     policy = get_method(method)
-    result = run_trial("hallway", policy, observability=0.3, observe_steps=30, seed=3, agent_options=FAST)
+    result = run_trial("hallway-v0", policy, observability=0.3, observe_steps=30, seed=3, agent_options=FAST)
     report = policy.report()
     assert isinstance(report, Report)
     assert report.learned is None
@@ -207,7 +212,7 @@ def test_settings_are_checked() -> None:
     with pytest.raises(UsageError, match="observe_steps must be a whole number >= 0"):
         SubjectSettings(observe_steps=-1)
     with pytest.raises(UsageError, match="planner"):
-        run_trial("hallway", "random", agent_options={"planner": "astar"})
+        run_trial("hallway-v0", "random", agent_options={"planner": "astar"})
 
 
 # --- trials -----------------------------------------------------------------------------------------------
@@ -233,7 +238,7 @@ def _check_dict(result: TrialResult, method: str, seed: int) -> dict:
 
 @pytest.mark.parametrize("method", ["known-policy", "random"])
 def test_trial_result_of_methods_that_learn_nothing(method: str) -> None:
-    result = run_trial("hallway", method, observability=0.3, observe_steps=60, seed=1, agent_options=FAST)
+    result = run_trial("hallway-v0", method, observability=0.3, observe_steps=60, seed=1, agent_options=FAST)
     d = _check_dict(result, method, 1)
     assert d["lba"] is None
     assert result.equilibrium is None
@@ -247,7 +252,7 @@ def test_trial_result_of_methods_that_learn_nothing(method: str) -> None:
 
 @pytest.mark.parametrize("method", ["mirl", "mirl-interaction"])
 def test_trial_result_of_learning_methods(method: str) -> None:
-    result = run_trial("hallway", method, observability=0.3, observe_steps=60, seed=1, agent_options=FAST)
+    result = run_trial("hallway-v0", method, observability=0.3, observe_steps=60, seed=1, agent_options=FAST)
     d = _check_dict(result, method, 1)
     assert set(d["lba"]) == {"patroller_0", "patroller_1", "joint"}
     assert all(0.0 <= v <= 1.0 for v in d["lba"].values())
@@ -267,20 +272,21 @@ def test_trial_result_of_learning_methods(method: str) -> None:
 @pytest.mark.parametrize("method", ["random", "known-policy"])
 def test_same_seed_same_trial(method: str) -> None:
     runs = [
-        run_trial("hallway", method, observability=0.3, observe_steps=60, seed=s, agent_options=FAST) for s in (5, 5, 6)
+        run_trial("hallway-v0", method, observability=0.3, observe_steps=60, seed=s, agent_options=FAST)
+        for s in (5, 5, 6)
     ]
     a, b, _ = runs
     assert (a.outcome, a.steps, a.go_time, a.rounds) == (b.outcome, b.steps, b.go_time, b.rounds)
     assert a.plan_value == b.plan_value
     if method == "random":  # over a few seeds the random start differs
-        others = {(r.outcome, r.steps) for r in (run_trial("hallway", "random", seed=s) for s in range(6))}
+        others = {(r.outcome, r.steps) for r in (run_trial("hallway-v0", "random", seed=s) for s in range(6))}
         assert len(others) > 1
 
 
 def test_trial_writes_a_log_and_a_gif(tmp_path: Path) -> None:
     log_path, gif_path = tmp_path / "out" / "episode.jsonl", tmp_path / "out" / "episode.gif"
     result = run_trial(
-        "hallway",
+        "hallway-v0",
         "random",
         observability=0.3,
         observe_steps=20,
@@ -300,7 +306,7 @@ def test_trial_writes_a_log_and_a_gif(tmp_path: Path) -> None:
         assert gif.is_animated
         assert gif.n_frames > 1
     # without paths, nothing is written
-    bare = run_trial("hallway", "random", observability=0.3, observe_steps=20, seed=3)
+    bare = run_trial("hallway-v0", "random", observability=0.3, observe_steps=20, seed=3)
     assert bare.log is None
     assert bare.gif is None
     assert (bare.outcome, bare.steps) == (result.outcome, result.steps)
@@ -312,7 +318,7 @@ def test_known_policy_succeeds_at_least_as_often_as_random() -> None:
     goals = {}
     for method in ("known-policy", "random"):
         outcomes = [
-            run_trial("hallway", method, observability=0.3, observe_steps=100, seed=s).outcome for s in range(n)
+            run_trial("hallway-v0", method, observability=0.3, observe_steps=100, seed=s).outcome for s in range(n)
         ]
         goals[method] = sum(o == "goal" for o in outcomes)
         print(method, {o: outcomes.count(o) for o in set(outcomes)})
@@ -333,7 +339,7 @@ def _drive(model: WorldModel, policy: SubjectPolicy, *, seed: int, max_steps: in
 
 
 def test_the_driver_shows_nothing_when_nothing_is_visible() -> None:
-    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=0.0))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0").with_overrides(observability=0.0))
     assert not model.visible_patroller_cells(0.0).any()
     driver, truth, summary = _drive(model, get_method("known-policy"), seed=0, max_steps=60, observe_steps=30)
     seen = driver.sightings
@@ -344,7 +350,7 @@ def test_the_driver_shows_nothing_when_nothing_is_visible() -> None:
 
 def test_the_view_holds_exactly_what_l_sees() -> None:
     f = 0.5
-    model = mirl_env.world_model(mirl_env.load_config("hallway").with_overrides(observability=f))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0").with_overrides(observability=f))
     watched = model.visible_patroller_cells(f)
     policy = WaitThenRun()
     driver, true, summary = _drive(model, policy, seed=1, max_steps=120, observe_steps=1000)
@@ -370,7 +376,7 @@ def test_equilibrium_identification_measures_the_weights() -> None:
     from mirl_learn.learners.learned import Learned
     from mirl_learn.learners.metrics import equilibrium_identification
 
-    model = world_model(load_config("hallway"))
+    model = world_model(load_config("hallway-v0"))
     cands = [("stop", "sidestep"), ("sidestep", "stop"), ("sidestep", "sidestep")]
     pi = np.asarray(model.true_policy)
     sure = Learned(pi, True, cands, np.array([0.98, 0.01, 0.01]))

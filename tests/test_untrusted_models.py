@@ -206,7 +206,7 @@ def test_the_cli_refuses_a_crafted_model_in_one_line(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out = _write(tmp_path, meta, craft(members, marker))
-    argv = ["penetrate", "--config", "hallway", "--method", "rl", "--model", str(out), "--observability", str(OBS)]
+    argv = ["penetrate", "--config", "hallway-v0", "--method", "rl", "--model", str(out), "--observability", str(OBS)]
     code = main([*argv, "--observe-steps", "5", "--out", str(tmp_path / "run"), "--no-gif"])
     err = capsys.readouterr().err
     assert code == 2, err

@@ -21,7 +21,7 @@ V1 = ["hallway-v1", "office-v1"]
 
 
 @pytest.mark.parametrize(
-    ("title", "v0", "v1"), [("Hallway", "hallway", "hallway-v1"), ("Office", "office", "office-v1")]
+    ("title", "v0", "v1"), [("Hallway", "hallway-v0", "hallway-v1"), ("Office", "office-v0", "office-v1")]
 )
 def test_both_versions_are_registered_on_their_configs(title: str, v0: str, v1: str) -> None:
     assert gym.make(f"mirl/Penetrate-{title}-v0").unwrapped.config.name == v0
@@ -48,7 +48,7 @@ def test_pettingzoo_api_and_state_tests_pass_on_v1(name: str) -> None:
 
 
 def test_execution_noise_stalls_and_v0_keeps_the_papers_noise() -> None:
-    v1, v0 = world_model(load_config("hallway-v1")), world_model(load_config("hallway"))
+    v1, v0 = world_model(load_config("hallway-v1")), world_model(load_config("hallway-v0"))
     M = v1.execution_noise
     assert np.allclose(np.diag(M), [0.9, 1.0, 0.9, 0.9, 0.9])  # a failed STOP is still a STOP
     assert np.allclose(M[:, Action.STOP], [0.1, 1.0, 0.1, 0.1, 0.1])

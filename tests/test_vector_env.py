@@ -29,8 +29,8 @@ from mirl_env.model import PairLookup
 from mirl_env.world import WorldModel
 
 IDS = {
-    "hallway": "mirl/Penetrate-Hallway-v0",
-    "office": "mirl/Penetrate-Office-v0",
+    "hallway-v0": "mirl/Penetrate-Hallway-v0",
+    "office-v0": "mirl/Penetrate-Office-v0",
     "hallway-v1": "mirl/Penetrate-Hallway-v1",
     "office-v1": "mirl/Penetrate-Office-v1",
     "hallway-v2": "mirl/Penetrate-Hallway-v2",
@@ -152,9 +152,9 @@ def replay(env: PenetrateVectorEnv, *, seed: int, steps: int, stream_seed: int |
 @pytest.mark.parametrize(
     ("map_name", "max_steps", "steps"),
     [
-        ("hallway", 60, 400),
-        ("office", 60, 400),
-        ("hallway", None, 430),
+        ("hallway-v0", 60, 400),
+        ("office-v0", 60, 400),
+        ("hallway-v0", None, 430),
         ("hallway-v1", 60, 400),
         ("office-v1", 60, 400),
         ("hallway-v2", 60, 400),
@@ -184,8 +184,8 @@ def test_each_sub_env_is_the_single_env_under_the_same_stream(map_name: str, max
 
 
 def test_replay_with_fixed_patroller_starts() -> None:
-    data = load_config("hallway").model_dump()
-    first = load_config("hallway").agent_names[0]
+    data = load_config("hallway-v0").model_dump()
+    first = load_config("hallway-v0").agent_names[0]
     data["patrollers"]["agents"][first]["start"] = [16, 1, 1]
     cfg = EnvConfig.from_dict(data, source="test: fixed start")
     env = PenetrateVectorEnv(num_envs=12, config=cfg, max_steps=40)
@@ -196,7 +196,7 @@ def test_replay_with_fixed_patroller_starts() -> None:
 
 def test_replay_fails_on_a_different_stream() -> None:
     """The comparison is sharp: reconstructing from another seed's stream does not match."""
-    env = PenetrateVectorEnv(num_envs=6, map="hallway", max_steps=60)
+    env = PenetrateVectorEnv(num_envs=6, map="hallway-v0", max_steps=60)
     with pytest.raises(AssertionError):
         replay(env, seed=7, steps=50, stream_seed=8)
 
@@ -204,7 +204,7 @@ def test_replay_fails_on_a_different_stream() -> None:
 # --- Gymnasium conventions -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("map_name", ["hallway", "office"])
+@pytest.mark.parametrize("map_name", ["hallway-v0", "office-v0"])
 def test_make_vec_entry_point_and_spaces(map_name: str) -> None:
     env = gymnasium.make_vec(IDS[map_name], num_envs=5, vectorization_mode="vector_entry_point", observability=0.5)
     assert isinstance(env, PenetrateVectorEnv)
@@ -212,7 +212,8 @@ def test_make_vec_entry_point_and_spaces(map_name: str) -> None:
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     assert env.spec is not None
     assert env.spec.id == IDS[map_name]
-    assert env.config.map == map_name
+    assert env.config.name == map_name
+    assert env.config.map == map_name.removesuffix("-v0")
     assert env.observability == 0.5
     single = PenetrateEnv(map=map_name)
     assert env.single_observation_space == single.observation_space
@@ -235,7 +236,7 @@ def test_make_vec_entry_point_and_spaces(map_name: str) -> None:
 
 
 def test_steps_stay_in_the_spaces_and_infos_are_masked_arrays() -> None:
-    env = PenetrateVectorEnv(num_envs=16, map="hallway", max_steps=30)
+    env = PenetrateVectorEnv(num_envs=16, map="hallway-v0", max_steps=30)
     env.action_space.seed(0)
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs)
@@ -251,14 +252,16 @@ def test_steps_stay_in_the_spaces_and_infos_are_masked_arrays() -> None:
     assert info["seen"].shape == (16, 2)
     assert info["patroller_poses"].shape == (16, 2, 3)
     # Gymnasium's own wrappers read the infos and the autoreset mode
-    listed = gymnasium.wrappers.vector.DictInfoToList(PenetrateVectorEnv(num_envs=3, map="hallway"))
+    listed = gymnasium.wrappers.vector.DictInfoToList(PenetrateVectorEnv(num_envs=3, map="hallway-v0"))
     _, infos = listed.reset(seed=0)
     assert len(infos) == 3
     assert set(infos[0]) == INFO_KEYS
 
 
 def test_record_episode_statistics_sees_the_episodes() -> None:
-    env = gymnasium.wrappers.vector.RecordEpisodeStatistics(PenetrateVectorEnv(num_envs=8, map="hallway", max_steps=25))
+    env = gymnasium.wrappers.vector.RecordEpisodeStatistics(
+        PenetrateVectorEnv(num_envs=8, map="hallway-v0", max_steps=25)
+    )
     env.reset(seed=0)
     lengths: list[int] = []
     for _ in range(80):
@@ -272,7 +275,7 @@ def test_record_episode_statistics_sees_the_episodes() -> None:
 
 def test_seeding_is_deterministic_over_many_steps() -> None:
     def run(seed: int) -> list[Any]:
-        env = PenetrateVectorEnv(num_envs=32, map="office", max_steps=50)
+        env = PenetrateVectorEnv(num_envs=32, map="office-v0", max_steps=50)
         out: list[Any] = [env.reset(seed=seed)]
         actions = np.random.default_rng(0).integers(0, 5, size=(300, 32))
         out += [env.step(a) for a in actions]
@@ -282,14 +285,14 @@ def test_seeding_is_deterministic_over_many_steps() -> None:
     assert data_equivalence(a, b, exact=True)
     assert not data_equivalence(a, c)
     # a second reset with the same seed starts the same stream again
-    env = PenetrateVectorEnv(num_envs=4, map="hallway")
+    env = PenetrateVectorEnv(num_envs=4, map="hallway-v0")
     first = env.reset(seed=11)
     env.step(np.zeros(4, dtype=np.int64))
     assert data_equivalence(env.reset(seed=11), first, exact=True)
 
 
 def test_returned_arrays_are_not_reused() -> None:
-    env = PenetrateVectorEnv(num_envs=4, map="hallway")
+    env = PenetrateVectorEnv(num_envs=4, map="hallway-v0")
     obs0, _ = env.reset(seed=0)
     kept = obs0.copy()
     obs1, *_ = env.step(np.zeros(4, dtype=np.int64))
@@ -299,7 +302,7 @@ def test_returned_arrays_are_not_reused() -> None:
 
 
 def test_reset_mask_resets_only_the_masked_sub_envs() -> None:
-    env = PenetrateVectorEnv(num_envs=4, map="hallway")
+    env = PenetrateVectorEnv(num_envs=4, map="hallway-v0")
     env.reset(seed=0)
     for _ in range(5):
         obs, *_ = env.step(np.full(4, int(Action.TURN_LEFT)))
@@ -332,14 +335,14 @@ def test_reset_mask_resets_only_the_masked_sub_envs() -> None:
     ],
 )
 def test_invalid_actions_raise_value_error(actions: Any, match: str) -> None:
-    env = PenetrateVectorEnv(num_envs=4, map="hallway")
+    env = PenetrateVectorEnv(num_envs=4, map="hallway-v0")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=match):
         env.step(actions)
 
 
 def test_valid_action_forms_and_step_before_reset() -> None:
-    env = PenetrateVectorEnv(num_envs=3, map="hallway")
+    env = PenetrateVectorEnv(num_envs=3, map="hallway-v0")
     with pytest.raises(RuntimeError, match="reset"):
         env.step([1, 1, 1])
     env.reset(seed=0)
@@ -352,9 +355,9 @@ def test_valid_action_forms_and_step_before_reset() -> None:
 
 
 def test_action_masks_are_the_single_envs() -> None:
-    env = PenetrateVectorEnv(num_envs=8, map="hallway")
+    env = PenetrateVectorEnv(num_envs=8, map="hallway-v0")
     env.reset(seed=0)
-    single = PenetrateEnv(map="hallway")
+    single = PenetrateEnv(map="hallway-v0")
     single.reset(seed=0)
     masks = env.action_masks()
     assert masks.dtype == np.int8
@@ -370,20 +373,20 @@ def test_action_masks_are_the_single_envs() -> None:
 
 
 def test_render_is_sub_env_zero_as_the_single_env_draws_it() -> None:
-    env = PenetrateVectorEnv(num_envs=3, map="hallway", render_mode="rgb_array")
+    env = PenetrateVectorEnv(num_envs=3, map="hallway-v0", render_mode="rgb_array")
     env.reset(seed=2)
     poses = [tuple(int(x) for x in env.model.patroller.pose_rc[p]) for p in env.patroller_poses[0]]
-    single = PenetrateEnv(map="hallway", render_mode="rgb_array")
+    single = PenetrateEnv(map="hallway-v0", render_mode="rgb_array")
     single.reset(seed=0, options={"patrollers": poses})
     assert np.array_equal(env.render(), single.render())
-    text = PenetrateVectorEnv(num_envs=2, map="hallway", render_mode="ansi")
+    text = PenetrateVectorEnv(num_envs=2, map="hallway-v0", render_mode="ansi")
     text.reset(seed=0)
     assert text.render().endswith("t=0")
     with pytest.warns(UserWarning, match="render_mode"):
         assert PenetrateVectorEnv(num_envs=2).render() is None
 
 
-@pytest.mark.parametrize("map_name", ["hallway", "office"])
+@pytest.mark.parametrize("map_name", ["hallway-v0", "office-v0"])
 def test_sparse_and_dense_detection_lookups_agree(map_name: str) -> None:
     model = mirl_env.world_model(load_config(map_name))
     dense, sparse = PairLookup(model.detects), PairLookup(model.detects, dense_limit=0)
@@ -401,7 +404,7 @@ def test_sparse_and_dense_detection_lookups_agree(map_name: str) -> None:
 
 def test_noise_sampler_matches_its_definition() -> None:
     """The vectorised search gives, for every uniform, the first outcome whose threshold exceeds it."""
-    model = mirl_env.world_model(load_config("hallway"))
+    model = mirl_env.world_model(load_config("hallway-v0"))
     rng = np.random.default_rng(0)
     for sampler in (model.execution_sampler, model.subject_sampler):
         a = rng.integers(0, 5, size=(50_000, 2))

@@ -5,7 +5,7 @@ name: paper-hallway
 root_seed: 2014
 runs_per_point: 200
 factors:
-  config: [hallway]
+  config: [hallway-v0]   # the paper's noise (v0; named hallway when its tables were made)
   method: [known-policy, random, mirl, mirl-interaction]
   observability: [0.14, 0.29, 0.43, 0.71, 1.0]
   observe_steps: [50, 100, 200]

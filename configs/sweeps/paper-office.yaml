@@ -3,7 +3,7 @@ name: paper-office
 root_seed: 2014
 runs_per_point: 400
 factors:
-  config: [office]
+  config: [office-v0]   # the paper's noise (v0; named office when its tables were made)
   method: [known-policy, random, mirl, mirl-interaction]
   observability: [0.14, 0.29, 0.43, 0.71, 1.0]
   observe_steps: [50, 100, 200]

@@ -6,7 +6,7 @@ name: time-limit-hallway
 root_seed: 2014
 runs_per_point: 40
 factors:
-  config: [hallway]
+  config: [hallway-v0]   # the paper's noise (v0; named hallway when its tables were made)
   method: [known-policy, random, mirl-interaction]
   observability: [0.43]
   observe_steps: [50, 100, 200]

@@ -52,7 +52,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ## Agents
 
     ``patroller_0``, ``patroller_1`` (names from the config) and the subject, named by the
-    config's ``subject.name``: ``subject_0`` on v1 and v2 (PettingZoo's convention), ``subject`` on v0.
+    config's ``subject.name``: ``subject_0`` on v2 (PettingZoo's convention; docs/environments.md for v0's).
 
     ## State
 
@@ -61,8 +61,8 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
     ## Action Space
 
     ``Discrete(5)`` for every agent: FORWARD, STOP, TURN_LEFT, TURN_RIGHT, TURN_AROUND.
-    A patroller's action happens as the config's execution noise says (v1: else a STOP with
-    probability 0.1; v0: else one of the other four with probability 0.33); the
+    A patroller's action happens as the config's execution noise says (v2: else a STOP with
+    probability 0.1; docs/environments.md for the other versions); the
     subject's with ``subject.success``. ``infos[agent]["action_mask"]`` is a flat int8 mask
     (FORWARD into a wall masked).
 
@@ -99,8 +99,9 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     ## Arguments
 
-    ``mirl_env.parallel_env(map="hallway", config=None, render_mode=None, **overrides)``:
-    ``map`` a shipped name; ``config`` a name, YAML path or EnvConfig; ``observability``,
+    ``mirl_env.parallel_env(map=None, config=None, render_mode=None, **overrides)``:
+    ``map`` a shipped config name (default None: ``hallway-v2``; a bare ``"hallway"`` is
+    ``"hallway-v2"``); ``config`` a name, YAML path or EnvConfig; ``observability``,
     ``max_steps`` (or PettingZoo's ``max_cycles``) and other overrides of
     :meth:`EnvConfig.with_overrides`.
 
@@ -115,16 +116,10 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     ## Version History
 
-    * v2: L's view moves with it once it leaves S: line of sight from its cell; v1 unchanged
-      (``configs/*-v2.yaml`` extend the v1 configs with ``sensing.moving_view: true``: on
-      S's cell L sees the vantage view of v1, off it the patroller cells in line of sight
-      from its own cell, in every direction and at any range; at observability 1 every cell).
-    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
-      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
-      the noise is the world's own; the authors' reward features (boyd2, boydright),
-      discount 0.99; PettingZoo names the subject ``subject_0``.
-    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
-      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
+    * v2 (current): L's view moves with it once it leaves S; the default (``map=None``:
+      ``hallway-v2``; the bare names ``hallway``, ``office`` are the v2 configs too). v1 and
+      v0 stay registered, unchanged; what each is and what changed between them:
+      docs/environments.md.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -136,7 +131,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
     def __init__(
         self,
-        map: str | None = "hallway",
+        map: str | None = None,
         config: str | Path | EnvConfig | None = None,
         render_mode: str | None = None,
         **overrides: Any,
@@ -267,7 +262,7 @@ class PatrolParallelEnv(ParallelEnv[str, npt.NDArray[np.float32], int]):
 
 
 def parallel_env(
-    map: str | None = "hallway",
+    map: str | None = None,
     config: str | Path | EnvConfig | None = None,
     render_mode: str | None = None,
     **overrides: Any,
@@ -314,7 +309,7 @@ class _OrderEnforcing(OrderEnforcingWrapper):
 
 
 def env(
-    map: str | None = "hallway",
+    map: str | None = None,
     config: str | Path | EnvConfig | None = None,
     render_mode: str | None = None,
     **overrides: Any,

@@ -35,8 +35,8 @@ class PenetrateEnv(gym.Env):
     ## Description
 
     The domain of Bogert & Doshi (AAMAS 2014). Two patrollers walk the hallways on the
-    value-iteration optimum of their true rewards, with the config's execution noise (v1: an
-    action stalls with probability 0.1; v0: the paper's 0.67 / 0.33 uniform noise); when
+    value-iteration optimum of their true rewards, with the config's execution noise (v2: an
+    action stalls with probability 0.1; docs/environments.md for the other versions); when
     they meet head-on in a corridor they follow the world's equilibrium of the corridor
     game for up to 3 steps. L starts at its vantage point ``S``, from which it sees only
     part of the building, and must reach a goal ``G`` without being detected. Waiting at
@@ -88,7 +88,8 @@ class PenetrateEnv(gym.Env):
 
     ``gymnasium.make("mirl/Penetrate-Hallway-v2", observability=0.3)``
 
-    * ``map``: a shipped config/map name (``"hallway"``, ``"office"``);
+    * ``map``: a shipped config name (``"hallway-v2"``, ``"office-v1"``; a bare ``"hallway"``
+      is ``"hallway-v2"``); default None: ``hallway-v2``;
     * ``config``: a config name, YAML path or :class:`~mirl_env.config.EnvConfig` (overrides ``map``);
     * ``observability``: fraction of the patrolled cells L sees, or None for line of sight;
     * ``render_mode``: ``"ansi"``, ``"rgb_array"`` or ``"human"`` (needs ``mirl[human]``);
@@ -111,23 +112,17 @@ class PenetrateEnv(gym.Env):
 
     ## Version History
 
-    * v2: L's view moves with it once it leaves S: line of sight from its cell; v1 unchanged
-      (``configs/*-v2.yaml`` extend the v1 configs with ``sensing.moving_view: true``: on
-      S's cell L sees the vantage view of v1, off it the patroller cells in line of sight
-      from its own cell, in every direction and at any range; at observability 1 every cell).
-    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
-      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
-      the noise is the world's own; the authors' reward features (boyd2, boydright),
-      discount 0.99 (the PettingZoo env of v1 names the subject ``subject_0``).
-    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
-      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
+    * v2 (current): L's view moves with it once it leaves S; the default (``map=None``:
+      ``hallway-v2``; the bare names ``hallway``, ``office`` are the v2 configs too). v1 and
+      v0 stay registered, unchanged; what each is and what changed between them:
+      docs/environments.md.
     """
 
     metadata: dict[str, Any] = {"render_modes": RENDER_MODES, "render_fps": RENDER_FPS}  # noqa: RUF012
 
     def __init__(
         self,
-        map: str | None = "hallway",
+        map: str | None = None,
         config: str | Path | EnvConfig | None = None,
         *,
         observability: float | None = None,

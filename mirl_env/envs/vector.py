@@ -107,7 +107,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     ## Arguments
 
-    ``gymnasium.make_vec("mirl/Penetrate-Hallway-v1", num_envs=1024,
+    ``gymnasium.make_vec("mirl/Penetrate-Hallway-v2", num_envs=1024,
     vectorization_mode="vector_entry_point", observability=0.3)``
 
     * ``num_envs``: the number of sub-envs;
@@ -128,12 +128,10 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
 
     ## Version History
 
-    * v1: the world of ``configs/*-v1.yaml``: a failed patroller action stalls (STOP, with
-      probability 0.1) instead of turning the robot, so patrols stay cyclic; L's model of
-      the noise is the world's own; the authors' reward features (boyd2, boydright),
-      discount 0.99 (the PettingZoo env of v1 names the subject ``subject_0``).
-    * v0: initial release (``configs/hallway.yaml``, ``office.yaml``: the paper's uniform
-      0.67 / 0.33 noise on the patrollers' actions); still registered, unchanged.
+    * v2 (current): L's view moves with it once it leaves S; the default (``map=None``:
+      ``hallway-v2``; the bare names ``hallway``, ``office`` are the v2 configs too). v1 and
+      v0 stay registered, unchanged; what each is and what changed between them:
+      docs/environments.md.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -145,7 +143,7 @@ class PenetrateVectorEnv(VectorEnv[FloatArray, IntArray, npt.NDArray[Any]]):
     def __init__(
         self,
         num_envs: int = 1,
-        map: str | None = "hallway",
+        map: str | None = None,
         config: str | Path | EnvConfig | None = None,
         *,
         observability: float | None = None,

@@ -12,7 +12,8 @@ the shortest path; ``mirl sweep`` and ``mirl plot`` run a sweep spec and draw it
 print. A mistake of the user's (:data:`USER_ERRORS`: a bad file, a bad value) is printed as
 one line with exit code 2, as is a RecursionError ("input nested too deep": the readers limit
 nesting, this is the last resort); anything else is a bug and raises with its traceback.
-:data:`USER_WARNINGS` (a log without its end record) are printed as one line each.
+:data:`USER_WARNINGS` (a log without its end record, a bare config name that names the
+current world) are printed as one line each.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any
 from mirl_env.config import ConfigError
 from mirl_env.logs import IncompleteLogWarning, LogError
 from mirl_env.maps import MapError
+from mirl_env.names import NameNotice
 from mirl_learn.errors import MissingDependencyError, SpecError, UsageError
 
 __all__ = ["USER_ERRORS", "USER_WARNINGS", "main"]
@@ -46,8 +48,8 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 
-#: The warnings about the user's files, printed as one line like the errors.
-USER_WARNINGS: tuple[type[Warning], ...] = (IncompleteLogWarning,)
+#: The warnings about the user's files and names, printed as one line like the errors.
+USER_WARNINGS: tuple[type[Warning], ...] = (IncompleteLogWarning, NameNotice)
 
 
 def _show_warning(
@@ -58,7 +60,8 @@ def _show_warning(
         show(message, category, *rest, **kw)
         return
     text = " ".join(str(message).splitlines())
-    print(f"mirl {command}: warning: {text}", file=sys.stderr)
+    kind = "notice" if issubclass(category, NameNotice) else "warning"
+    print(f"mirl {command}: {kind}: {text}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

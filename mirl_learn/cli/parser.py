@@ -131,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--config",
             default="hallway-v2",
-            help=f"a shipped config name or a YAML path (default: hallway-v2, the v2 world; hallway-v1 is v1, hallway v0). {CONFIG_RULE}",
+            help="a shipped config name or a YAML path (default: hallway-v2, the current world, which the bare name "
+            f"hallway also names; hallway-v1 is v1, hallway-v0 the paper's noise; docs/environments.md). {CONFIG_RULE}",
         )
         p.add_argument("--observability", type=_observability, default=None, help="fraction of patrolled cells L sees")
         p.add_argument("--seed", type=_nonneg, default=0, help="root seed (default 0)")

@@ -83,7 +83,7 @@ def register_method(name: str) -> Callable[[type[SubjectPolicy]], type[SubjectPo
                 policies = np.ones((len(model.agents), model.patroller.n_poses), dtype=np.int64)
                 return Learned(policies=policies, interactions=False, method=self.name)
 
-        result = run_trial("hallway", "stand-still", observability=0.3, observe_steps=60)
+        result = run_trial("hallway-v2", "stand-still", observability=0.3, observe_steps=60)
         print(result.outcome, result.lba)  # its accuracy against the true policies
     """
 

@@ -196,7 +196,7 @@
   area: spec
   note: a spec naming a config whose map file does not exist ran with every trial failed
   files:
-    c.yaml: "extends: hallway\nmap: nowhere.txt\n"
+    c.yaml: "extends: hallway-v0\nmap: nowhere.txt\n"
     spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [c.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [5]\n"
   cli: [sweep, spec.yaml, --out, out, --quiet]
   expect: error
@@ -208,7 +208,7 @@
   note: a spec naming a config whose map does not load (an unknown character) ran with every trial failed
   files:
     bad.txt: "#####\n#S.G#\n##Z##\n"
-    c.yaml: "extends: hallway\nmap: bad.txt\n"
+    c.yaml: "extends: hallway-v0\nmap: bad.txt\n"
     spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [c.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [5]\n"
   cli: [sweep, spec.yaml, --out, out, --quiet]
   expect: error
@@ -219,45 +219,45 @@
   area: spec
   note: a spec with method rl and a model directory that does not exist ran with every trial failed
   files:
-    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/missing}\n"
+    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway-v0]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/missing}\n"
   cli: [sweep, spec.yaml, --out, out, --quiet]
   expect: error
-  match: "spec\\.yaml: method_options\\.rl: cannot run at config 'hallway', observability 0\\.3: models/missing/env\\.json: no such file"
+  match: "spec\\.yaml: method_options\\.rl: cannot run at config 'hallway-v0', observability 0\\.3: models/missing/env\\.json: no such file"
   failed_at_base: true
 
 - id: spec-rl-model-other-world
   area: rl
   note: a spec with an rl model trained for another observability than its points ran with every trial failed
   files:
-    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/full-view}\n"
+    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway-v0]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/full-view}\n"
   setup: |
     import json, os
     os.makedirs("models/full-view")
     open("models/full-view/model.zip", "w").write("a placeholder: the check reads env.json, a trial loads the model")
     from mirl_env.maps import load_map
     from mirl_env.world import resolve_config
-    cfg = resolve_config(config="hallway", observability=1.0)
+    cfg = resolve_config(config="hallway-v0", observability=1.0)
     m = load_map(cfg.map)
     meta = {"format": "mirl-rl/1", "env_id": "mirl/Penetrate-Hallway-v0", "algo": "ppo", "map": m.name,
             "map_hash": m.hash, "observability": 1.0, "max_steps": cfg.max_steps}
     open("models/full-view/env.json", "w").write(json.dumps(meta))
   cli: [sweep, spec.yaml, --out, out, --quiet]
   expect: error
-  match: "spec\\.yaml: method_options\\.rl: cannot run at config 'hallway', observability 0\\.3: model in models/full-view was trained on .*observability 1"
+  match: "spec\\.yaml: method_options\\.rl: cannot run at config 'hallway-v0', observability 0\\.3: model in models/full-view was trained on .*observability 1"
   failed_at_base: true
 
 - id: spec-rl-model-fits
   area: rl
   note: a spec with an rl model directory trained for its world loads
   files:
-    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/fits}\n"
+    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway-v0]\n  method: [rl]\n  observability: [0.3]\n  observe_steps: [5]\nmethod_options:\n  rl: {model: models/fits}\n"
   setup: |
     import json, os
     os.makedirs("models/fits")
     open("models/fits/model.zip", "w").write("a placeholder: the check reads env.json, a trial loads the model")
     from mirl_env.maps import load_map
     from mirl_env.world import resolve_config
-    cfg = resolve_config(config="hallway", observability=0.3)
+    cfg = resolve_config(config="hallway-v0", observability=0.3)
     m = load_map(cfg.map)
     meta = {"format": "mirl-rl/1", "env_id": "mirl/Penetrate-Hallway-v0", "algo": "ppo", "map": m.name,
             "map_hash": m.hash, "observability": 0.3, "max_steps": cfg.max_steps}
@@ -274,19 +274,19 @@
   note: a config path from the working directory, with its map relative to the config, beside a shipped name, runs
   files:
     copy.txt: {copy: "configs/maps/hallway.txt"}
-    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway, cfgs/own.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [5]\n"
+    spec.yaml: "name: s\nruns_per_point: 1\nfactors:\n  config: [hallway-v0, cfgs/own.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [5]\n"
   setup: |
     import os, shutil
     os.makedirs("cfgs")
     shutil.move("copy.txt", "cfgs/copy.txt")
-    open("cfgs/own.yaml", "w").write("extends: hallway\nmap: copy.txt\n")
+    open("cfgs/own.yaml", "w").write("extends: hallway-v0\nmap: copy.txt\n")
   cli: [sweep, spec.yaml, --out, out, --quiet]
   expect: ok
   failed_at_base: false
   check: |
     from mirl_learn.experiments.results import read_results
     rows = read_results("out")
-    if sorted(r["config"] for r in rows) != ["cfgs/own.yaml", "hallway"]:
+    if sorted(r["config"] for r in rows) != ["cfgs/own.yaml", "hallway-v0"]:
         raise AssertionError(f"lost: the rows are {[r['config'] for r in rows]}")
     assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
 
@@ -296,7 +296,7 @@
   python: |
     from mirl_learn.experiments.sweep import SweepSpec, run_sweep
     spec = SweepSpec.model_validate({"name": "made", "runs_per_point": 1, "factors": {
-        "config": ["hallway", "gone.yaml"], "method": ["random"], "observability": [0.3], "observe_steps": [5]}})
+        "config": ["hallway-v0", "gone.yaml"], "method": ["random"], "observability": [0.3], "observe_steps": [5]}})
     run_sweep(spec, "out", progress=False)
   expect: error
   raises: [SpecError]
@@ -311,7 +311,7 @@
   setup: |
     import json
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
     records = [json.loads(line) for line in open("logs/episode-00000.jsonl")]
     records[8]["truth"]["poses"]["patroller_1"] = [0, 0, 0]
@@ -327,7 +327,7 @@
   setup: |
     import json
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
     records = [json.loads(line) for line in open("logs/episode-00000.jsonl")]
     records[1]["truth"]["poses"]["patroller_0"] = [500, 3, 1]
@@ -342,7 +342,7 @@
   note: mirl fit on a log with a header and no step gave the prior weights, exit 0
   setup: |
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
     open("header.jsonl", "w").write(open("logs/episode-00000.jsonl").readline())
   cli: [fit, header.jsonl, --method, maxent]
@@ -355,7 +355,7 @@
   note: mirl fit --steps 0 gave the prior weights, exit 0
   setup: |
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
   cli: [fit, logs/episode-00000.jsonl, --method, maxent, --steps, "0"]
   expect: error
@@ -367,7 +367,7 @@
   note: mirl fit on the first steps of a good log learns and scores
   setup: |
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
   cli: [fit, logs/episode-00000.jsonl, --method, maxent, --steps, "10"]
   expect: ok
@@ -379,7 +379,7 @@
   setup: |
     import json
     from mirl_learn.cli import main
-    argv = ["record", "--config", "hallway", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
+    argv = ["record", "--config", "hallway-v0", "--observability", "1.0", "--episodes", "1", "--steps", "30"]
     assert main([*argv, "--out", "logs", "--quiet"]) == 0
     records = [json.loads(line) for line in open("logs/episode-00000.jsonl")]
     records[4]["truth"]["poses"]["patroller_0"] = [0, 0, 0]

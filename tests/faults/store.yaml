@@ -6,8 +6,8 @@
   area: store
   note: a second sweep with another spec (another root seed) on the same --out is refused
   files:
-    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
-    b.yaml: "name: faults\nroot_seed: 8\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    b.yaml: "name: faults\nroot_seed: 8\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
   setup: |
     from mirl_learn.cli import main
     assert main(["sweep", "a.yaml", "--out", "out", "--quiet"]) == 0
@@ -26,9 +26,9 @@
   area: store
   note: a third sweep with yet another spec (other factors) on an --out already refused once is refused too
   files:
-    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
-    b.yaml: "name: faults\nroot_seed: 8\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
-    c.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3, 1.0]\n  observe_steps: [10]\n"
+    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    b.yaml: "name: faults\nroot_seed: 8\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    c.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3, 1.0]\n  observe_steps: [10]\n"
   setup: |
     from mirl_learn.cli import main
     assert main(["sweep", "a.yaml", "--out", "out", "--quiet"]) == 0
@@ -50,8 +50,8 @@
   area: store
   note: the same spec with more runs a point extends the sweep on its --out (one sweep, shared)
   files:
-    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
-    more.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 4\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    a.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    more.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 4\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
   setup: |
     from mirl_learn.cli import main
     assert main(["sweep", "a.yaml", "--out", "out", "--quiet"]) == 0
@@ -174,7 +174,7 @@
   area: store
   note: an --out whose parent is a file is a one-line error naming the directory
   files:
-    spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
+    spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [hallway-v0]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
     afile: "not a directory\n"
   cli: [sweep, spec.yaml, --out, afile/out, --quiet]
   expect: error

@@ -3,7 +3,7 @@ root_seed: 2014
 runs_per_point: 100
 factors:
   config:
-  - hallway
+  - hallway-v0
   method:
   - known-policy
   - random

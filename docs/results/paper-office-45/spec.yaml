@@ -3,7 +3,7 @@ root_seed: 2014
 runs_per_point: 45
 factors:
   config:
-  - office
+  - office-v0
   method:
   - known-policy
   - random

@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from mirl_env.names import explicit_name, trial_key
 from mirl_learn.experiments.results import (
     bound_values,
     result_columns,
@@ -38,14 +39,16 @@ class Trial:
 
 def trials(spec: SweepSpec) -> list[Trial]:
     """Every trial of the spec, in a fixed order. Seeds depend on the point and run, not
-    the method nor the episode limit: all methods and limits face the same episodes."""
+    the method nor the episode limit: all methods and limits face the same episodes. A
+    trial's key names its config by :func:`~mirl_env.names.trial_key` (the v0 configs by
+    the names their tables were made under)."""
     f = spec.factors
     subject = tuple(sorted(spec.subject.items()))
     out = []
     for config, method, obs, steps, limit, run in itertools.product(
         f.config, f.method, f.observability, f.observe_steps, f.max_steps, range(spec.runs_per_point)
     ):
-        episode = f"{config}|{obs}|{steps}|{run}"
+        episode = f"{trial_key(config)}|{obs}|{steps}|{run}"
         key = f"{episode}|{method}" if limit is None else f"{episode}|{method}|max_steps={limit}"
         tid = hashlib.sha1(key.encode()).hexdigest()[:16]
         options = tuple(sorted(spec.method_options.get(method, {}).items()))
@@ -65,11 +68,14 @@ def seeded_trials(
     max_steps: int | None = None,
 ) -> list[Trial]:
     """Trials of one method on given episode seeds rather than a spec's derived ones (e.g. the
-    RL comparison's seeds 0..N-1: the same seed, the same episode, for every method)."""
+    RL comparison's seeds 0..N-1: the same seed, the same episode, for every method). A bare
+    config name is recorded as its explicit name, as in :func:`trials`."""
+    config = explicit_name(config)
     options = tuple(sorted((method_options or {}).items()))
     out = []
+    name = trial_key(config)
     for run, seed in enumerate(seeds):
-        key = f"{config}|{observability}|{observe_steps}|seed={seed}|{method}|{options}|max_steps={max_steps}"
+        key = f"{name}|{observability}|{observe_steps}|seed={seed}|{method}|{options}|max_steps={max_steps}"
         tid = hashlib.sha1(key.encode()).hexdigest()[:16]
         out.append(Trial(tid, config, method, observability, observe_steps, run, int(seed), options, max_steps))
     return out

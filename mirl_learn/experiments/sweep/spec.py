@@ -2,7 +2,9 @@
 the files it names) and its columns.
 
 The configs a spec names are read as ``--config`` reads them (a word without ``/`` and
-without ``.yaml`` is a shipped config, anything else a path), and paths, of configs and of
+without ``.yaml`` is a shipped config, anything else a path); a bare shipped name is stored
+as its explicit name (``hallway`` as ``hallway-v2``: :func:`mirl_env.names.explicit_name`),
+so that the spec, its trials and its rows never depend on an alias. Paths, of configs and of
 an ``rl`` model directory alike, are relative to the working directory the sweep runs in,
 not to the spec's file. :func:`load_spec` loads every one of them, and each config's map,
 before it returns (:func:`check_inputs`): a spec that names something unusable is a
@@ -31,6 +33,7 @@ from pydantic import (
 from mirl_env.config import ConfigError, EnvConfig
 from mirl_env.files import read_yaml_mapping
 from mirl_env.maps import GridMap, MapError, load_map
+from mirl_env.names import explicit_name
 from mirl_env.world import resolve_config
 from mirl_learn.errors import SpecError, UsageError
 from mirl_learn.experiments.results import (
@@ -129,6 +132,11 @@ class Factors(BaseModel):
     @classmethod
     def _numbers(cls, v: Any) -> Any:
         return _no_bools(v) if isinstance(v, list) else v
+
+    @field_validator("config")
+    @classmethod
+    def _explicit(cls, v: list[str]) -> list[str]:
+        return [explicit_name(name) for name in v]
 
     @field_validator("config", "method", "observability", "observe_steps", "max_steps")
     @classmethod

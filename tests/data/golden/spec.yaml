@@ -4,7 +4,7 @@ name: golden
 root_seed: 2026
 runs_per_point: 8
 factors:
-  config: [hallway, office]
+  config: [hallway-v0, office-v0]
   method: [known-policy, random, mirl, mirl-interaction]
   observability: [0.29, 1.0]
   observe_steps: [60]

@@ -1,7 +1,9 @@
-# The paper's small environment (Bogert & Doshi 2014, Fig. 5) on the boyd2 geometry of the
-# authors' code: a 17 x 9 corridor shaped like "[", L in a side room looking out through a
-# door (about 10% of the patrolled cells in sight), goals at the two ends of the patrol.
-name: hallway
+# The v0 hallway (mirl/Penetrate-Hallway-v0, mirl/Patrol-Hallway-v0; docs/environments.md):
+# the paper's small environment (Bogert & Doshi 2014, Fig. 5) with the paper's uniform 33%
+# noise, on the boyd2 geometry of the authors' code: a 17 x 9 corridor shaped like "[", L in
+# a side room looking out through a door (about 10% of the patrolled cells in sight), goals
+# at the two ends of the patrol. The bare name `hallway` is not this world but hallway-v2.
+name: hallway-v0
 map: hallway
 max_steps: 400
 

@@ -1,9 +1,11 @@
+# The v0 office (mirl/Penetrate-Office-v0, mirl/Patrol-Office-v0; docs/environments.md),
+# with the paper's uniform 33% noise; the bare name `office` is not this world but office-v2.
 # The paper's larger environment (Fig. 3): two hallways joined at the east end, side rooms
 # the patrollers may enter but dislike, L in a room on the outer rim, the goal (the
 # elevators) at the centre of the inner hallway, beyond the outer hallway and the open
 # central room. Weights follow the authors' boydright model: move,
 # avoid rooms, turn around only at the hallways' far ends.
-name: office
+name: office-v0
 map: office
 max_steps: 600
 
