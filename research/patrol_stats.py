@@ -1,6 +1,6 @@
 """How cyclic are the patrols? Reversals away from the route's turning points, and lap times.
 
-    .venv/bin/python research/patrol_stats.py [--configs hallway hallway-v1 office office-v1]
+    .venv/bin/python research/patrol_stats.py [--configs hallway-v0 hallway-v1 office-v0 office-v1]
                                              [--episodes 20] [--steps 2000] [--seed 0]
 
 Each patroller follows its true policy in the world (interactions included; L holds still
@@ -86,7 +86,7 @@ def stats(name: str, *, episodes: int, steps: int, seed: int) -> dict[str, float
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--configs", nargs="+", default=["hallway", "hallway-v1", "office", "office-v1"])
+    parser.add_argument("--configs", nargs="+", default=["hallway-v0", "hallway-v1", "office-v0", "office-v1"])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)

@@ -90,7 +90,7 @@ def main() -> None:
     rates: dict[str, float] = {}
     for env_id in [*peers, *ours]:
         rates[env_id] = max(gym_steps_per_second(env_id, args.steps, seed=r) for r in range(args.repeats))
-    for m in ("hallway", "office"):
+    for m in ("hallway-v0", "office-v0"):
         rates[f"parallel:{m}"] = max(parallel_steps_per_second(m, args.steps, seed=r) for r in range(args.repeats))
     vectors = []
     for env_id in ours:

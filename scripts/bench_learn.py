@@ -195,7 +195,7 @@ def main() -> None:
             skipped = "imitation skipped (no comparison environment)"
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        configs = [(mirl_env.load_config("hallway"), False), (mirl_env.load_config("office"), False)]
+        configs = [(mirl_env.load_config("hallway-v0"), False), (mirl_env.load_config("office-v0"), False)]
         configs += [(grid_config(ring_corridor(*ring), Path(tmp)), True) for ring in RINGS]
         configs += [(floor_config(w, h, Path(tmp)), False) for w, h in FLOORS]
         for cfg, held_out in configs:

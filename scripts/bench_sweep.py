@@ -35,7 +35,12 @@ def main() -> None:
             "name": "bench",
             "root_seed": 11,
             "runs_per_point": args.trials,
-            "factors": {"config": ["hallway"], "method": [args.method], "observability": [0.3], "observe_steps": [100]},
+            "factors": {
+                "config": ["hallway-v0"],
+                "method": [args.method],
+                "observability": [0.3],
+                "observe_steps": [100],
+            },
         }
     )
     rates = {}

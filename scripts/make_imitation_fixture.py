@@ -27,7 +27,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=ROOT / "tests" / "data", help="directory of the two files")
     args = parser.parse_args()
-    model = mirl_env.world_model(mirl_env.load_config("hallway"))
+    model = mirl_env.world_model(mirl_env.load_config("hallway-v0"))
     reward = 3.0 * np.random.default_rng(2014).standard_normal(model.patroller.n_poses)
     mdp = patroller_mdp(model, reward=reward, horizon=12, gamma=None)
     path, pi = mdp.save_npz(args.out / "imitation_hallway.npz"), args.out / "imitation_hallway_pi.npy"

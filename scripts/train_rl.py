@@ -52,7 +52,7 @@ from mirl_learn.errors import UsageError
 
 def compare(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="train_rl.py compare")
-    p.add_argument("--config", default="hallway")
+    p.add_argument("--config", default="hallway-v2")
     p.add_argument("--observability", type=float, default=None)
     p.add_argument("--observe-steps", type=int, default=200)
     p.add_argument("--methods", nargs="*", default=["mirl-interaction", "known-policy", "random"])
