@@ -392,7 +392,7 @@ def test_sweep_export_import_and_plot_from_the_store(tmp_path: Path, capsys: pyt
     (out / "results.csv").unlink()  # the figures come from the store
     code, stdout, err = run(capsys, "plot", str(out))
     assert code == 0, err
-    assert (out / "fig7c-success-vs-time-hallway.png").is_file()
+    assert (out / "fig7c-success-vs-time-hallway-v0.png").is_file()
     assert "| mIRL*+Interaction | 50 | 400 | 40 |" in (out / "summary.md").read_text()
 
 
@@ -400,7 +400,7 @@ def test_plot_writes_only_inside_its_directory(tmp_path: Path, capsys: pytest.Ca
     """A config value such as ../../x.yaml in a table names figures inside the directory, one file each."""
     source = Path(__file__).resolve().parents[1] / "docs" / "results" / "time-limit-hallway-40" / "results.csv"
     lines = source.read_text(encoding="utf-8").splitlines(keepends=True)
-    evil = [lines[0], *(line.replace(",hallway,", ",../../x.yaml,", 1) for line in lines[1:])]
+    evil = [lines[0], *(line.replace(",hallway-v0,", ",../../x.yaml,", 1) for line in lines[1:])]
     out = tmp_path / "a" / "b" / "sweep"
     out.mkdir(parents=True)
     (out / "results.csv").write_text("".join(evil), encoding="utf-8")
