@@ -236,7 +236,7 @@ def test_a_spec_naming_usable_files_runs(
     code, _, err = run(capsys, "sweep", spec, "--out", "out", "--quiet")
     assert code == 0, err
     rows = read_results(tmp_path / "out")
-    assert sorted(r["config"] for r in rows) == ["cfgs/own-map.yaml", "hallway-v0"]
+    assert sorted(r["config"] for r in rows) == ["cfgs/own-map.yaml", "hallway-v2"]  # a bare name's row: explicit
     assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
 
 

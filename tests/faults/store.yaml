@@ -73,7 +73,7 @@
   area: store
   note: the sweep's config file edited after a partial first run; the rerun on the same --out is refused naming it
   files:
-    base.yaml: {copy: "configs/hallway.yaml"}
+    base.yaml: {copy: "configs/hallway-v0.yaml"}
     hallway.txt: {copy: "configs/maps/hallway.txt"}
     mine.yaml: "extends: base.yaml\nname: mine\n"
     spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 4\nfactors:\n  config: [mine.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
@@ -96,7 +96,7 @@
   area: store
   note: the config the sweep's config extends edited after a complete first run; the rerun is refused naming the config
   files:
-    base.yaml: {copy: "configs/hallway.yaml"}
+    base.yaml: {copy: "configs/hallway-v0.yaml"}
     hallway.txt: {copy: "configs/maps/hallway.txt"}
     mine.yaml: "extends: base.yaml\nname: mine\n"
     spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 2\nfactors:\n  config: [mine.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
@@ -119,7 +119,7 @@
   area: store
   note: the map file of the sweep's config edited after a partial first run; the rerun is refused naming its hash
   files:
-    base.yaml: {copy: "configs/hallway.yaml"}
+    base.yaml: {copy: "configs/hallway-v0.yaml"}
     hallway.txt: {copy: "configs/maps/hallway.txt"}
     spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 4\nfactors:\n  config: [base.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
   setup: |
@@ -142,7 +142,7 @@
   area: store
   note: --force-identity after the config was edited goes on, keeping the first run's rows, each trial once
   files:
-    base.yaml: {copy: "configs/hallway.yaml"}
+    base.yaml: {copy: "configs/hallway-v0.yaml"}
     hallway.txt: {copy: "configs/maps/hallway.txt"}
     mine.yaml: "extends: base.yaml\nname: mine\n"
     spec.yaml: "name: faults\nroot_seed: 7\nruns_per_point: 4\nfactors:\n  config: [mine.yaml]\n  method: [random]\n  observability: [0.3]\n  observe_steps: [10]\n"
