@@ -50,7 +50,7 @@ def add_rl_parser(sub: Any) -> None:
         "runner; writes every trial's sweep row (plus its model) as CSV and a summary with 95% Wilson intervals "
         "as JSON beside it (the same name, .json).",
     )
-    p.add_argument("--config", default="hallway", help="a shipped config name or a YAML path (default hallway)")
+    p.add_argument("--config", default="hallway-v2", help="a shipped config name or a YAML path (default hallway-v2)")
     p.add_argument("--observability", type=observability, default=None, help="fraction of patrolled cells L sees")
     p.add_argument("--observe-steps", type=nonneg_int, default=200, help="steps L watches (default 200)")
     p.add_argument("--methods", nargs="*", default=["mirl-interaction", "known-policy", "random"])
