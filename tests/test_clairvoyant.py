@@ -294,7 +294,7 @@ def test_every_trial_records_the_bound() -> None:
     d = r.as_dict()
     assert d["bound"] is r.bound
     assert d["bound_steps"] == r.bound_steps
-    model = world_model(resolve_config("hallway"))
+    model = world_model(resolve_config("hallway-v0"))  # the trials' world
     waited = route_after_waiting(model, realised_future(model, trial_seeds(3)[0]), 20)  # the observation: 20 steps
     assert d["bound_steps_after_observation"] == (None if waited is None else waited.arrival)
     assert r.bound_steps_after_observation == again.bound_steps_after_observation

@@ -484,8 +484,8 @@
   area: cli
   note: train-rl's --algo-kwargs given JSON nested 40,000 deep (argparse's usage error)
   python: |
-    from mirl_learn.cli.parser import _json_object
-    _json_object('{"a": ' + "[" * 40000 + "]" * 40000 + "}")
+    from mirl_learn.cli.types import json_object
+    json_object('{"a": ' + "[" * 40000 + "]" * 40000 + "}")
   expect: error
   raises: [ArgumentTypeError]
   match: "nested at most 100 levels deep"
