@@ -139,12 +139,12 @@ def test_a_torn_deep_final_line_is_a_torn_line(tmp_path: Path) -> None:
 def test_recursion_error_is_the_last_resort(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import mirl_learn.cli.parser as parser
+    import mirl_learn.cli.commands as commands  # the parser looks a command up there when it runs
 
     def deep(args: object) -> int:
         raise RecursionError("maximum recursion depth exceeded")
 
-    monkeypatch.setattr(parser, "cmd_demo", deep)
+    monkeypatch.setattr(commands, "cmd_demo", deep)
     code, err = run(capsys, "demo", "--out", str(tmp_path))
     assert code == 2
     assert err.strip() == "mirl demo: error: input nested too deep"
