@@ -98,7 +98,8 @@ def test_the_resolved_spec_writes_out_every_default(tmp_path: Path) -> None:
     assert resolved.factors == spec.factors
     assert resolved.factors.max_steps == [None]
     assert resolved.provenance is not None
-    assert set(resolved.provenance.configs["hallway"]) == {"config_sha256", "map_hash"}
+    # the bare name is stored as the world it names
+    assert set(resolved.provenance.configs["hallway-v2"]) == {"config_sha256", "map_hash"}
     assert set(resolved.provenance.code) == {"mirl", "commit"}
 
 
