@@ -9,9 +9,9 @@ Conventions of the documentation's fenced blocks:
 * Every other block (```` ```text ````, ```` ```yaml ````, indented text, ...) is output or a
   format, not a command, and is not run.
 * An HTML comment on the line before a block marks it: ``<!-- example: side-venv NAME -->``
-  runs it only where the side venv ``.venv-NAME/`` exists at the repository's root
-  (``python3 scripts/side_venv.py NAME`` builds it); elsewhere the block is reported as
-  skipped. There is no other way to leave a block out.
+  runs it under the side venv ``.venv-NAME/`` at the repository's root, which the test
+  builds on first use (``python3 scripts/side_venv.py NAME``, as the MARL and imitation
+  tests do). No block is left out.
 
 Each page runs in a fresh working directory of its own: a copy of the repository made of
 symbolic links to its files, with ``.venv/`` standing for the interpreter's virtual
@@ -219,19 +219,30 @@ def run_example(example: Example, work: Path, env: dict[str, str], timeout: floa
         )
 
 
-def run_page(page: Path, tmp: Path) -> list[str]:
-    """Run every example of ``page`` in order; the side-venv blocks left out, named."""
+def side_venv(name: str) -> Path:
+    """The side venv ``.venv-NAME/`` at the repository's root, built on first use by
+    ``scripts/side_venv.py`` (as the MARL and imitation tests build theirs)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import side_venv as builder
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    builder.ENVIRONMENTS[name].python()
+    return ROOT / f".venv-{name}"
+
+
+def run_page(page: Path, tmp: Path) -> None:
+    """Run every example of ``page`` in order (a side-venv block under its venv, built if
+    missing)."""
     work = workdir(tmp)
     env = environment(work)
-    left_out = []
     for example in examples(page):
-        if example.side_venv and not (ROOT / f".venv-{example.side_venv}" / "bin" / "python").exists():
-            left_out.append(f"{example.where} (needs .venv-{example.side_venv})")
-            continue
         if example.side_venv:
-            (work / f".venv-{example.side_venv}").symlink_to(ROOT / f".venv-{example.side_venv}")
+            venv = side_venv(example.side_venv)
+            link = work / venv.name
+            if not link.is_symlink():  # the working copy links the root's entries: it may be there
+                link.symlink_to(venv)
         run_example(example, work, env, PAGE_TIMEOUT)
-    return left_out
 
 
 #: Pages whose examples train agents, run Ray or time the benchmarks: a minute or more each.
@@ -248,9 +259,7 @@ SLOW_PAGES = {"rl.md", "sweeps.md", "architecture.md"}
     ids=lambda p: str(p.relative_to(ROOT)),
 )
 def test_page_examples_run(page: Path, tmp_path: Path) -> None:
-    left_out = run_page(page, tmp_path)
-    if left_out:
-        pytest.skip("ran every example but " + ", ".join(left_out))
+    run_page(page, tmp_path)
 
 
 def test_every_page_is_parsed() -> None:
