@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING, Any
 import gymnasium
 import pettingzoo
 
+from mirl_env.lazy import lazy_loader
+
 if TYPE_CHECKING:  # what the names below load, for type checkers and editors
     from mirl_env.batch import BatchPatrol
     from mirl_env.config import EnvConfig, load_config
@@ -88,15 +90,11 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'mirl_env' has no attribute {name!r}")
-    import importlib
+_load = lazy_loader(__name__, _EXPORTS, globals())
 
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later lookups skip this function
-    return value
+
+def __getattr__(name: str) -> Any:
+    return _load(name)
 
 
 def __dir__() -> list[str]:

@@ -22,9 +22,9 @@ mirl_env's compiled world.
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
+from mirl_env.lazy import lazy_loader
 from mirl_learn import _moved
 
 _moved.install()  # the modules' paths before the subpackages keep working for one version
@@ -79,13 +79,11 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted(_EXPORTS)
 
 
+_load = lazy_loader(__name__, _EXPORTS, globals())
+
+
 def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'mirl_learn' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    return _load(name)
 
 
 def __dir__() -> list[str]:

@@ -46,6 +46,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from mirl_env.lazy import lazy_loader
+
 #: Where each name lives, loaded on first use (PEP 562): the command line reads the
 #: defaults (:mod:`.defaults`) without loading the learners the grid fits.
 _EXPORTS = {
@@ -109,12 +111,8 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
+_load = lazy_loader(__name__, _EXPORTS, globals())
 
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+
+def __getattr__(name: str) -> Any:
+    return _load(name)
